@@ -1,31 +1,51 @@
-"""Per-kernel device times of one real-time FRS call (CUDA), to see where the time goes.
+"""Where the real-time FRS call's time goes (CUDA): per step kernel and batch size, the median call,
+the median graph replay, and the per-kernel device times of calls launched one by one.
 
-    python benchmarks/profile_realtime.py [--device cuda:0]
+    python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50]
 """
 import argparse
+import statistics
 
-from warpfrs.bench import INITIAL_STATE, bench_model, ego_plan
+import numpy as np
+
+from warpfrs.bench import INITIAL_STATE, bench_model, ego_plan, timed
 from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import KERNELS, RealtimeFRS
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cuda:0")
-    device = resolve_device(ap.parse_args().device)
+    ap.add_argument("--vehicles", type=int, nargs="+", default=[1])
+    ap.add_argument("--repeat", type=int, default=50)
+    args = ap.parse_args()
+    device = resolve_device(args.device)
     engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
-    realtime = RealtimeFRS(engine, 5)
     model, ego = bench_model(5), ego_plan(5, 0.4)
-    realtime(model, INITIAL_STATE, ego)
-    (_, _, count), (boxes, _) = next(iter(realtime._plans.items()))
     wp = engine.wp
-    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
-    for _ in range(3):
-        realtime._launch(boxes, count)
-    wp.timing_print(wp.timing_end())
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    rows = []
+    for count in args.vehicles:
+        speeds = np.linspace(22.0, 36.0, count) if count > 1 else [INITIAL_STATE[2]]
+        states = [(0.0, 0.0, 20.0 + 0.4 * round((v - 20.0) / 0.4), 0.1) for v in speeds]
+        for kernel in KERNELS:
+            realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel)
+            call = lambda: realtime.assess([model] * count, states, [ego] * count)  # noqa: E731
+            call()  # stages, compiles, captures
+            rows.append((count, kernel, statistics.median(timed(call, args.repeat, sync)),
+                         statistics.median(timed(realtime.replay, args.repeat, sync))))
+            print(f"--- {kernel} kernel, {count} vehicle(s): 3 calls launched one by one (not graphed)")
+            wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+            for _ in range(3):
+                realtime._launch()
+            sync()
+            wp.timing_print(wp.timing_end())
+    print(f"\n{wp.get_device(device).name}: vehicles, kernel, median call (ms), median graph replay (ms)")
+    for count, kernel, call_ms, replay_ms in rows:
+        print(f"{count:>4} {kernel:>10} {call_ms:>9.3f} {replay_ms:>9.3f}")
 
 
 if __name__ == "__main__":

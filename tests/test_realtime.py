@@ -1,24 +1,30 @@
-"""The real-time path (preallocated buffers, CUDA graphs where present) gives the engine's answer."""
+"""The real-time path (preallocated buffers, CUDA graphs where present) gives the engine's answer,
+with either step kernel and either launch form of the scatter kernel."""
 import numpy as np
 import pytest
 
 import random_cases
+import reference
 from warpfrs import support
 from warpfrs.constraints import Constraints
-from warpfrs.engine import Engine, _box_args
+from warpfrs.engine import Engine, Vehicle, _box_args
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import PredictedModel
 from warpfrs.propagate import propagate
 from warpfrs.realtime import RealtimeFRS
 
+# (kernel, boxes): the scatter kernel over the states with mass and over support boxes (its CUDA
+# launch), and the factored kernel (always over boxes)
+FORMS = [("scatter", False), ("scatter", True), ("factored", None)]
 
-@pytest.mark.parametrize("boxes", [False, True])
-def test_matches_propagate_over_repeated_calls(device, boxes):
-    """Both launch forms (states with mass, support boxes with a fixed capacity that grows)."""
+
+@pytest.mark.parametrize("kernel, boxes", FORMS)
+def test_matches_propagate_over_repeated_calls(device, kernel, boxes):
+    """Each form over calls that reuse and outgrow the launch sizes."""
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
-    realtime = RealtimeFRS(engine, steps=4, boxes=boxes)
+    realtime = RealtimeFRS(engine, steps=4, kernel=kernel, boxes=boxes)
     rng = np.random.default_rng(11)
     for call in range(4):  # new mixtures, states and plans each call; two calls share a graph
         model = random_cases.random_model(rng, 4, 3)
@@ -29,8 +35,8 @@ def test_matches_propagate_over_repeated_calls(device, boxes):
         np.testing.assert_allclose(realtime(model, state, ego), expected, atol=2e-6)
 
 
-@pytest.mark.parametrize("boxes", [False, True])
-def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, boxes):
+@pytest.mark.parametrize("kernel, boxes", FORMS)
+def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, kernel, boxes):
     """All admissible inputs of the start cell have q = 0 (the mixture sits far above the top box
     and the top box would leave the vx axis), so its mass stays: the shortcut's boxes, which move
     forward, would lose it; the call must notice and give the exact answer."""
@@ -42,13 +48,13 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, boxes):
     ego = np.array([[2.0, 0.0], [2.0, 0.0]])
     expected = propagate(model, Initial(state=state), ego, engine=engine)
     assert expected.stuck[1] > 0.99
-    realtime = RealtimeFRS(engine, steps=2, modes=1, boxes=boxes)
+    realtime = RealtimeFRS(engine, steps=2, modes=1, kernel=kernel, boxes=boxes)
     np.testing.assert_allclose(realtime(model, state, ego), expected.collision_step, atol=1e-6)
     assert expected.collision_step[0] > 0.99
 
 
-@pytest.mark.parametrize("boxes", [False, True])
-def test_batch_matches_one_vehicle_at_a_time(device, boxes):
+@pytest.mark.parametrize("kernel, boxes", FORMS)
+def test_batch_matches_one_vehicle_at_a_time(device, kernel, boxes):
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     rng = np.random.default_rng(12)
@@ -56,7 +62,7 @@ def test_batch_matches_one_vehicle_at_a_time(device, boxes):
     states = [[rng.uniform(0, 1), rng.uniform(-0.5, 0.5), rng.uniform(22, 30), rng.uniform(-0.5, 0.5)]
               for _ in range(3)]
     plans = [np.stack([rng.uniform(5, 40, 3), rng.uniform(-2, 2, 3)], axis=1) for _ in range(3)]
-    realtime = RealtimeFRS(engine, steps=3, batch=4, boxes=boxes)
+    realtime = RealtimeFRS(engine, steps=3, batch=4, kernel=kernel, boxes=boxes)
     got = realtime.assess(models, states, plans)  # three of the four slots
     for b in range(3):
         expected = propagate(models[b], Initial(state=states[b]), plans[b], engine=engine).collision_step
@@ -106,6 +112,24 @@ def test_start_below_the_lowest_velocity_cell(device):
     plan = np.array([[8.0, 0.5], [16.0, 0.5], [24.0, 0.5]])
     expected = propagate(model, Initial(state=state), plan, engine=engine).collision_step
     assert expected.max() > 0.05
-    for boxes in (False, True):
-        got = RealtimeFRS(engine, steps=3, boxes=boxes)(model, state, plan)
+    for kernel, boxes in FORMS:
+        got = RealtimeFRS(engine, steps=3, kernel=kernel, boxes=boxes)(model, state, plan)
         np.testing.assert_allclose(got, expected, atol=2e-6)
+
+
+@pytest.mark.parametrize("case", range(12))
+def test_factored_kernel_matches_reference(device, case):
+    """The factored step (two gathers) against the float64 reference on random grids, where
+    velocities land between cells, both mappings, constraints on and off."""
+    rng = np.random.default_rng(3000 + case)
+    problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping=["split", "nearest"][case % 2],
+                                                  constrained=case % 4 < 2, initial="state")
+    engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, device)
+    steps, modes = problem.model.weights.shape
+    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored")
+    got = realtime(problem.model, problem.initial.state, problem.ego_positions)
+    p = realtime.p.numpy()[0]
+    np.testing.assert_allclose(p, p_ref, atol=2e-6)
+    assert np.linalg.norm(p[1:] - p_ref[1:]) < 1e-5 * np.linalg.norm(p_ref[1:])
+    pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
+    np.testing.assert_allclose(got, pk_ref, atol=2e-6)

@@ -27,7 +27,7 @@ from warpfrs.engine import BUCKETS, Engine, Vehicle
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import KERNELS, RealtimeFRS
 
 INITIAL_STATE = (0.0, 0.0, 28.0, 0.1)  # m, m, m/s, m/s: a cell centre of the paper grid
 
@@ -71,10 +71,13 @@ def first_launch(device: str, cache_dir: str) -> float:
 
 
 def one_step(device: str) -> None:
-    """A complete 1-step FRS with collision (what a cold start has to compile)."""
+    """A complete 1-step FRS with collision, by the engine and by the real-time path (what a cold
+    start has to compile)."""
     from warpfrs.propagate import propagate
 
-    propagate(bench_model(1), Initial(state=INITIAL_STATE), ego_plan(1, 0.4), device=device)
+    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
+    propagate(bench_model(1), Initial(state=INITIAL_STATE), ego_plan(1, 0.4), engine=engine)
+    RealtimeFRS(engine, 1)(bench_model(1), INITIAL_STATE, ego_plan(1, 0.4))
 
 
 def transition_triplets(engine: Engine) -> dict:
@@ -173,20 +176,33 @@ def run_bench(args) -> int:
         row["support"] = [int(np.count_nonzero(p_all[k].numpy())) for k in range(steps + 1)]
         results[kernel] = row
         print(f"  {kernel}: {row['frs_ms']:.2f} ms for {steps} steps + collision", flush=True)
-    realtime = RealtimeFRS(engine, steps)
-    realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
-    results["realtime"] = {"frs_ms": statistics.median(
-        timed(lambda: realtime(model, INITIAL_STATE, ego), max(repeat, 20), sync))}
-    results["realtime"]["replay_ms"] = statistics.median(timed(realtime.replay, max(repeat, 20), sync))
-    print(f"  realtime: {results['realtime']['frs_ms']:.3f} ms for {steps} steps + collision", flush=True)
+    p_last, boxes = frs("scatter")[steps - 1], engine.boxes(p0, q.numpy())
+    literal = {"step": steps, "cells": "support box" if device != "cpu" else "states with mass"}
+    literal_repeat = repeat if device != "cpu" else 1  # seconds a call on the CPU
+    literal[f"step{steps}_ms"] = statistics.median(timed(step_only(engine, "literal", p_last, q[steps - 1],
+                                                                   boxes[steps - 1], mixture=bench_model(1)), literal_repeat, sync))
+    if device != "cpu":  # on the CPU the dense literal step would take minutes
+        literal["dense_step_ms"] = statistics.median(timed(step_only(engine, "literal", dense, q[0], mixture=bench_model(1)),
+                                                           repeat, sync))
+    results["literal"] = literal
+    print(f"  paper-literal step {steps}: {literal[f'step{steps}_ms']:.3f} ms", flush=True)
+    results["realtime"] = {}
+    for kernel in KERNELS:
+        realtime = RealtimeFRS(engine, steps, kernel=kernel)
+        realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
+        results["realtime"][kernel] = {
+            "frs_ms": statistics.median(timed(lambda: realtime(model, INITIAL_STATE, ego), max(repeat, 20), sync)),
+            "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync))}
+        print(f"  realtime, {kernel}: {results['realtime'][kernel]['frs_ms']:.3f} ms for {steps} steps + collision",
+              flush=True)
     fleet = RealtimeFRS(engine, steps, batch=args.vehicles)
     speeds = np.linspace(22.0, 36.0, args.vehicles)  # m/s: a spread of initial cells, hence boxes
     states = [(0.0, 0.0, grid.vx.lo + grid.vx.step * round((v - grid.vx.lo) / grid.vx.step), 0.1) for v in speeds]
     fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)
-    results["batch"] = {"vehicles": args.vehicles, "frs_ms": statistics.median(
+    results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.kernel, "frs_ms": statistics.median(
         timed(lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles), max(repeat, 5), sync))}
     results["batch"]["replay_ms"] = statistics.median(timed(fleet.replay, max(repeat, 5), sync))
-    print(f"  {args.vehicles} vehicles batched: {results['batch']['frs_ms']:.3f} ms", flush=True)
+    print(f"  {args.vehicles} vehicles batched ({fleet.kernel}): {results['batch']['frs_ms']:.3f} ms", flush=True)
     markov = MarkovModel(accel=(0.0, 0.0))
 
     def markov_frs():
@@ -227,10 +243,11 @@ def run_bench(args) -> int:
     return 0
 
 
-def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None):
+def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None, mixture=None):
     """A closure doing one move of p (Warp array, n_states) with box probabilities q_k into
     preallocated buffers, as the engine launches it (over the given support boxes, default the
-    whole grid); it returns p'."""
+    whole grid); it returns p'. kernel "literal" is the paper-literal peer: each transfer thread
+    integrates its own input box from `mixture` (one step's PredictedModel)."""
     wp, dev = engine.wp, engine.device
     n, n_u, nvel = engine.grid.size, engine.inputs.size, engine.grid.vx.n * engine.grid.vy.n
     whole = (np.zeros(4, dtype=int), np.array(engine.grid.shape) - 1)
@@ -242,14 +259,27 @@ def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None):
     z = wp.zeros((1, 1, nvel), dtype=wp.float32, device=dev)
     acc = wp.zeros((1, 2, BUCKETS), dtype=wp.float64, device=dev)
     out = pair[0, 1]
+    if kernel == "literal":
+        from warpfrs.kernels import literal
+        from warpfrs.models import gauss_legendre
+
+        i = engine.inputs
+        parts = [wp.array(np.asarray(getattr(mixture, name))[0], dtype=dtype, device=dev)
+                 for name, dtype in (("weights", wp.float64), ("mean", wp.vec2d), ("std", wp.vec2d), ("rho", wp.float64))]
+        constants = [wp.vec2d(i.ax.lo, i.ay.lo), wp.vec2d(i.ax.step, i.ay.step), *gauss_legendre(dev)]
 
     def move():
         engine.normalisers(q[0], z[0])
+        if kernel == "gather":
+            engine.gather_step(pair[0, 0], q[0, 0], z[0, 0], out, dst_box)
+            return out
+        out.zero_()
         if kernel == "scatter":
-            out.zero_()
             engine.scatter_step(pair, q, z, acc, acc, 0, [src_box])
         else:
-            engine.gather_step(pair[0, 0], q[0, 0], z[0, 0], out, dst_box)
+            sources, count = engine.sources(pair[:, 0], [src_box])
+            wp.launch(literal.literal_scatter, dim=(count, n_u), device=dev,
+                      inputs=[engine.lattice, pair, *parts, *constants, z, acc, acc, 0, sources])
         return out
 
     return move
@@ -278,13 +308,22 @@ def print_table(r: dict) -> None:
         print(f"{kernel:<12}{cells} {row['dense_step_ms']:>11.3f} {row['frs_ms']:>15.3f}")
     print(f"support (states with mass) after each step: {r['scatter']['support']}")
     print(f"launch box (states) at each step: {r['scatter']['box_states']}")
-    print(f"realtime path (preallocated, CUDA graph on GPUs, scatter): {r['realtime']['frs_ms']:.3f} ms for "
-          f"{steps} steps + collision, of which {r['realtime']['replay_ms']:.3f} ms replaying the device work")
-    print(f"{r['batch']['vehicles']} vehicles in one batched call (RealtimeFRS.assess): {r['batch']['frs_ms']:.3f} ms "
-          f"for {steps} steps + collision each, {r['batch']['replay_ms']:.3f} ms of it replaying the device work")
+    for kernel, row in r["realtime"].items():
+        print(f"realtime path, {kernel} kernel (preallocated, CUDA graph on GPUs): {row['frs_ms']:.3f} ms for "
+              f"{steps} steps + collision, of which {row['replay_ms']:.3f} ms replaying the device work and copies")
+    b = r["batch"]
+    print(f"{b['vehicles']} vehicles in one batched call ({b['kernel']}): {b['frs_ms']:.3f} ms for {steps} steps + "
+          f"collision each, {b['replay_ms']:.3f} ms of it replaying the device work and copies")
     print(f"markov baseline (joint state x input chain, scatter): {r['markov']['frs_ms']:.3f} ms for "
           f"{steps} steps + collision")
-    best = min(r["scatter"]["frs_ms"], r["gather"]["frs_ms"], r["realtime"]["frs_ms"])
+    best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]] + [row["frs_ms"] for row in r["realtime"].values()])
+    lit = r["literal"]
+    ours = r["scatter"][f"step{steps}_ms"]
+    print(f"peer paper-literal (box integral in every transfer thread), step {steps} over the {lit['cells']}: "
+          f"{lit[f'step{steps}_ms']:.3f} ms, {lit[f'step{steps}_ms'] / ours:.1f}x our scatter step {steps}")
+    if "dense_step_ms" in lit:
+        print(f"peer paper-literal, one dense step: {lit['dense_step_ms']:.3f} ms, "
+              f"{lit['dense_step_ms'] / r['scatter']['dense_step_ms']:.1f}x our dense scatter step")
     for key, label in (("scipy_csr", "scipy CSR (CPU)"), ("torch_csr_cpu", "torch CSR, values rebuilt (CPU)"),
                        ("torch_csr_cuda", "torch CSR, values rebuilt (CUDA)")):
         if key in r:

@@ -51,7 +51,7 @@ class Engine:
         self.grid, self.inputs, self.constraints = grid, inputs, constraints
         self.dt, self.mapping, self.device = float(dt), mapping, device
         self.lattice = self._lattice()
-        self._admissible = None
+        self._admissible = self._admissible_host = None
         self._mixing = {}  # the Markov mixing's priorities and normaliser, for the last (gamma, prio)
         self._no_list = self.wp.zeros(1, dtype=self.wp.int32, device=device)  # placeholders in Sources
         self._no_box = self.wp.zeros(1, dtype=self.wp.vec4i, device=device)
@@ -73,11 +73,19 @@ class Engine:
 
     def admissible_table(self) -> np.ndarray:
         """(nvx, nvy, n_u) bool: input u admissible in each velocity cell (computed once)."""
+        if self._admissible_host is None:
+            table = self.admissible_device().numpy().T
+            self._admissible_host = table.reshape(self.grid.vx.n, self.grid.vy.n, -1).astype(bool)
+        return self._admissible_host
+
+    def admissible_device(self):
+        """The admissibility table on the device, (n_u, velocity cells) int32 (computed once), laid
+        out so that threads of neighbouring velocity cells read neighbouring entries."""
         if self._admissible is None:
             wp, g = self.wp, self.grid
-            table = wp.zeros((g.vx.n, g.vy.n, self.inputs.size), dtype=wp.int32, device=self.device)
+            table = wp.zeros((self.inputs.size, g.vx.n, g.vy.n), dtype=wp.int32, device=self.device)
             wp.launch(self.transfer.admissibility, dim=table.shape, inputs=[self.lattice, table], device=self.device)
-            self._admissible = table.numpy().astype(bool)
+            self._admissible = table.reshape((self.inputs.size, g.vx.n * g.vy.n))
         return self._admissible
 
     def boxes(self, p0: np.ndarray, q_host: np.ndarray) -> list:
@@ -138,8 +146,7 @@ class Engine:
         g = self.grid
         if z is None:
             z = wp.zeros((q.shape[0], g.vx.n * g.vy.n), dtype=wp.float32, device=self.device)
-        wp.launch(self.transfer.normaliser, dim=(q.shape[0], g.vx.n, g.vy.n), inputs=[self.lattice, q, z],
-                  device=self.device)
+        wp.launch(self.transfer.normaliser, dim=z.shape, inputs=[self.admissible_device(), q, z], device=self.device)
         return z
 
     def scatter_step(self, p, q, z, outside, stuck, k: int, boxes: list) -> None:
@@ -156,10 +163,10 @@ class Engine:
     def sources(self, p_k, boxes: list) -> tuple:
         """The states a launch over p_k (B, N) covers, and how many: each vehicle's support box
         (from `boxes`) on CUDA, where empty threads are cheap and a list would cost a
-        device-to-host sync; the list of states with mass on the CPU."""
+        device-to-host sync; the list of states with mass on the CPU, or where no box is given."""
         wp, dev = self.wp, self.device
         S = self.transfer.Sources()
-        if dev == "cpu":
+        if dev == "cpu" or any(box is None for box in boxes):
             lists = [np.flatnonzero(row) for row in p_k.numpy()]
             counts = [len(x) for x in lists]
             S.listed, S.list = 1, wp.array(np.concatenate(lists).astype(np.int32), dtype=wp.int32, device=dev)

@@ -39,34 +39,35 @@ def point_cells(grid: Grid, mapping: str, states) -> tuple:
     outside the admissible range.
     """
     states = np.asarray(states, dtype=float).reshape(-1, 4)
-    j0 = np.empty(states.shape, dtype=int)
-    j1 = np.empty(states.shape, dtype=int)
-    w1 = np.empty(states.shape)
-    for a, (name, axis) in enumerate(zip(AXIS_NAMES, grid.axes)):
-        value = states[:, a]
-        velocity = name.startswith("v")
-        lo, hi = (axis.lo - axis.step / 2, axis.hi + axis.step / 2) if velocity else (axis.lo, axis.hi)
-        bad = ~((value >= lo) & (value <= hi))
-        if bad.any():
-            where = "the admissible range" if velocity else "the grid"
-            raise InputError(f"initial.state: {name} = {value[bad][0]:g} outside {where} [{lo:g}, {hi:g}]")
-        f = (value - axis.lo) / axis.step
-        if mapping == "nearest":
-            j0[:, a] = np.floor(f + 0.5)
-            w1[:, a] = 0.0
-        else:
-            j0[:, a] = np.floor(f)
-            w1[:, a] = f - j0[:, a]
-        j1[:, a] = j0[:, a] + 1
-        if velocity:
-            j0[:, a], j1[:, a] = np.clip(j0[:, a], 0, axis.n - 1), np.clip(j1[:, a], 0, axis.n - 1)
+    lo, step, top, low, high = _axis_table(grid)
+    bad = ~((states >= low) & (states <= high))
+    if bad.any():
+        b, a = np.argwhere(bad)[0]
+        where = "the admissible range" if a >= 2 else "the grid"
+        raise InputError(f"initial.state: {AXIS_NAMES[a]} = {states[b, a]:g} outside {where} [{low[a]:g}, {high[a]:g}]")
+    f = (states - lo) / step
+    j0 = np.floor(f + 0.5) if mapping == "nearest" else np.floor(f)
+    w1 = np.zeros_like(f) if mapping == "nearest" else f - j0
+    j1 = j0 + 1
+    j0, j1 = np.clip(j0, 0, top), np.clip(j1, 0, top)  # clamps the velocity axes only (positions lie on the grid)
     w0 = 1.0 - w1
     same = (j1 == j0) | (w1 == 0)  # one cell: merge the shares (j1 may lie past the axis with weight 0)
     w0, w1, j1 = np.where(same, w0 + w1, w0), np.where(same, 0.0, w1), np.where(same, j0, j1)
-    bits = (np.arange(16)[:, None] >> np.arange(4)[None, :]) & 1            # (16, 4)
-    index = np.where(bits[None], j1[:, None, :], j0[:, None, :])              # (B, 16, 4)
-    weight = np.where(bits[None], w1[:, None, :], w0[:, None, :]).prod(axis=2)
+    index = np.where(_BITS[None], j1[:, None, :], j0[:, None, :]).astype(int)    # (B, 16, 4)
+    weight = np.where(_BITS[None], w1[:, None, :], w0[:, None, :]).prod(axis=2)
     return index, weight / weight.sum(axis=1, keepdims=True)
+
+
+_BITS = ((np.arange(16)[:, None] >> np.arange(4)[None, :]) & 1).astype(bool)   # (16, 4): corner c, axis
+
+
+def _axis_table(grid: Grid) -> tuple:
+    """Per axis (4,): lowest centre, step, top index, and the range a known state may take (the
+    grid for positions, the admissible range for velocities)."""
+    lo = np.array([a.lo for a in grid.axes])
+    step = np.array([a.step for a in grid.axes])
+    half = np.where(np.arange(4) >= 2, step / 2, 0.0)
+    return (lo, step, np.array(grid.shape) - 1, lo - half, np.array([a.hi for a in grid.axes]) + half)
 
 
 @dataclass(frozen=True)

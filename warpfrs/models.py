@@ -41,6 +41,18 @@ _GAUSS_LEGENDRE = {}  # device -> [nodes, weights] of the CDF's quadrature, on t
 _CORNERS = {}  # (device, shape) -> the corner-term scratch array, reused (and graph-safe)
 
 
+def gauss_legendre(device: str) -> list:
+    """The bivariate CDF's quadrature nodes and weights on `device`, allocated once per device (so
+    CUDA graphs can replay them)."""
+    from warpfrs.device import init_warp
+    from warpfrs.kernels import bvn
+
+    if device not in _GAUSS_LEGENDRE:
+        wp = init_warp()
+        _GAUSS_LEGENDRE[device] = [wp.array(v, dtype=wp.float64, device=device) for v in bvn.gauss_legendre_20()]
+    return _GAUSS_LEGENDRE[device]
+
+
 def launch_box_probabilities(weights, mean, std, rho, inputs: Inputs, q) -> None:
     """Launch the box kernels: mixture arrays (Warp float64, (K, M), (K, M, 2), (K, M, 2), (K, M))
     to q (K, n_u) float32 on q's device."""
@@ -49,8 +61,6 @@ def launch_box_probabilities(weights, mean, std, rho, inputs: Inputs, q) -> None
 
     wp = init_warp()
     device = str(q.device)
-    if device not in _GAUSS_LEGENDRE:  # allocated once per device, so CUDA graphs can replay it
-        _GAUSS_LEGENDRE[device] = [wp.array(v, dtype=wp.float64, device=device) for v in bvn.gauss_legendre_20()]
     shape = (q.shape[0], q.shape[1], weights.shape[1], 4)
     if (device, shape) not in _CORNERS:
         _CORNERS[device, shape] = wp.zeros(shape, dtype=wp.float64, device=device)
@@ -58,7 +68,7 @@ def launch_box_probabilities(weights, mean, std, rho, inputs: Inputs, q) -> None
     wp.launch(bvn.box_corners, dim=shape, device=device, inputs=[
         mean, std, rho,
         wp.vec2d(inputs.ax.lo, inputs.ay.lo), wp.vec2d(inputs.ax.step, inputs.ay.step), inputs.ay.n, inputs.ax.n,
-        *_GAUSS_LEGENDRE[device], corners])
+        *gauss_legendre(device), corners])
     wp.launch(bvn.box_probabilities, dim=q.shape, device=device, inputs=[weights, corners, q])
 
 

@@ -1,37 +1,49 @@
 """Repeated FRS + collision for one or many vehicles at a time, as a safety loop runs it.
 
-`RealtimeFRS` allocates every buffer once for a batch of B vehicles; a call stages their
-mixtures, initial states and ego plans, runs the box probabilities, K scatter steps and the
-collision sums of all B in one launch each, and reads back only P_k. Each vehicle's support box
-is data (a per-vehicle box and a prefix sum of box sizes), so on CUDA the whole sequence is
-captured once in a CUDA graph and replayed; it is recaptured only when the boxes outgrow the
+`RealtimeFRS` allocates every buffer once for a batch of B vehicles. A call stages their
+mixtures, initial cells, ego plans and support boxes in one packed copy, runs the box
+probabilities, K steps and the collision sums of all B in one launch each, and reads back only
+P_k. Each vehicle's boxes are data (per-vehicle boxes and prefix sums of their sizes), so on CUDA
+the whole call, copies included, is one CUDA graph, recaptured only when the boxes outgrow the
 launch sizes it was captured with.
 
-On CUDA the launch boxes are computed without the step's box probabilities, assuming that only
-velocity cells with no admissible input at all can be stuck. If a call finds stuck mass in a
-step whose box did not allow for it (all admissible inputs of some cell had q = 0), that vehicle
-is recomputed with the engine's exact boxes, so the answer never depends on the shortcut. On the
-CPU the scatter walks the states with mass (as the engine does there), so no box can lose any.
+Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default)
+and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the states
+with mass).
+
+The boxes are planned without the step's box probabilities, assuming that only velocity cells
+with no admissible input at all can be stuck; they then depend on a vehicle's initial cells
+alone and are cached per initial box. If a call finds a cell that cannot move in a step whose box
+did not allow for it (all its admissible inputs had q = 0), that vehicle is recomputed with the
+engine's exact boxes, so the answer never depends on the shortcut.
 """
 import numpy as np
 
 from warpfrs import support
 from warpfrs.engine import BUCKETS, Engine, Vehicle
-from warpfrs.initial import point_cells
+from warpfrs.errors import InputError
+from warpfrs.initial import Initial, point_cells
 from warpfrs.models import PredictedModel, launch_box_probabilities
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
+KERNELS = ("factored", "scatter")
+CACHED_PLANS = 1 << 16  # initial boxes whose step boxes are kept
 
 
 class RealtimeFRS:
     """FRS + collision probability of up to `batch` vehicles per call, preallocated, graphed on CUDA."""
 
     def __init__(self, engine: Engine, steps: int, modes: int = 3, batch: int = 1, vehicle: Vehicle = None,
-                 ego: Vehicle = None, boxes: bool = None):
-        """boxes: launch over the support boxes (the CUDA way; default on CUDA) rather than over the
-        states with mass (the CPU way); the tests use it to run the CUDA launch code on the CPU."""
+                 ego: Vehicle = None, kernel: str = None, boxes: bool = None):
+        """kernel: "factored" (default) or "scatter".
+        boxes: let the scatter kernel walk the support boxes (its CUDA launch, the default there)
+        rather than the states with mass; the tests use it to run that launch on the CPU."""
+        on_cpu = engine.device == "cpu"
+        self.kernel = kernel or "factored"
+        if self.kernel not in KERNELS:
+            raise InputError(f"kernel: unknown real-time kernel {self.kernel!r}; expected one of {', '.join(KERNELS)}")
         self.engine, self.steps, self.modes, self.batch = engine, steps, modes, batch
-        self.use_boxes = engine.device != "cpu" if boxes is None else boxes
+        self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
         vehicle, ego = self.vehicle, self.ego_size
         self.half_length = (vehicle.length + ego.length) / 2
@@ -40,27 +52,30 @@ class RealtimeFRS:
         self.wp = wp
         B, K, n, n_u = batch, steps, engine.grid.size, engine.inputs.size
         nvel = engine.grid.vx.n * engine.grid.vy.n
-        # Per-call inputs travel in three packed buffers (one copy each).
-        self._mix = _Packed(wp, dev, wp.float64, {"weights": (B * K, modes), "mean": (B * K, modes, 2),
-                                                  "std": (B * K, modes, 2), "rho": (B * K, modes)})
-        self._f32 = _Packed(wp, dev, wp.float32, {"cell_mass": (B * MAX_CELLS,), "ego": (B, K, 2)})
-        self._i32 = _Packed(wp, dev, wp.int32, {"cell_index": (B * MAX_CELLS,), "box_lo": (K, B, 4),
-                                                "box_n": (K, B, 4), "offsets": (K, B + 1)})
-        self.ego = wp.array(ptr=self._f32.views["ego"].ptr, shape=(B, K), dtype=wp.vec2, device=dev)
-        self.box_lo = [wp.array(ptr=self._i32.views["box_lo"][k].ptr, shape=B, dtype=wp.vec4i, device=dev)
-                       for k in range(K)]
-        self.box_n = [wp.array(ptr=self._i32.views["box_n"][k].ptr, shape=B, dtype=wp.vec4i, device=dev)
-                      for k in range(K)]
+        self._in = _Packed(wp, dev, {
+            "weights": (wp.float64, (B * K, modes)), "mean": (wp.float64, (B * K, modes, 2)),
+            "std": (wp.float64, (B * K, modes, 2)), "rho": (wp.float64, (B * K, modes)),
+            "cell_mass": (wp.float32, (B * MAX_CELLS,)), "ego": (wp.vec2, (B, K)),
+            "cell_index": (wp.int32, (B * MAX_CELLS,)), "foreseen": (wp.int32, (B * K,)),
+            "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)), "offsets": (wp.int32, (K + 1, B + 1)),
+            "mid_lo": (wp.vec4i, (K, B)), "mid_n": (wp.vec4i, (K, B)), "mid_offsets": (wp.int32, (K, B + 1))})
         self.q = wp.zeros((B * K, n_u), dtype=wp.float32, device=dev)
         self.z = wp.zeros((B * K, nvel), dtype=wp.float32, device=dev)
         self.p = wp.zeros((B, K + 1, n), dtype=wp.float32, device=dev)
-        self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
         self.stuck = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
         self.p_step = wp.zeros((B, K), dtype=wp.float32, device=dev)
-        self.summary = wp.zeros((B, 2 * K), dtype=wp.float64, device=dev)  # P_k, then stuck mass per step
-        self._summary_host = wp.zeros((B, 2 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
+        # read back in one copy: P_k, the stuck mass of each step, unforeseen stuck cells per step
+        self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
+        self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
+        if self.kernel == "factored":
+            self.c = wp.zeros((B * K, n_u, nvel), dtype=wp.float32, device=dev)
+            self._tables = self._velocity_sources()
+        else:
+            self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
         self._stuck_cells = [~engine.admissible_table().any(axis=2)] * K
-        self._capacity = None  # threads per step the current graph (or plan) launches
+        self._plans = {}  # initial box (8 ints as bytes) -> (step boxes' lo, hi (K + 1, 4), foreseen (K,))
+        self._capacity = None  # threads per launch the current graph (or plan) was sized for
+        self._h = None  # the factored kernel's intermediate, sized with the capacity
         self._graph = None
 
     def __call__(self, model: PredictedModel, state, ego_positions) -> np.ndarray:
@@ -71,136 +86,217 @@ class RealtimeFRS:
     def assess(self, models: list, states: list, ego_positions) -> np.ndarray:
         """P_k (len(models), K) float64 for up to `batch` vehicles, each in its own grid frame.
 
-        The host side is vectorised over the vehicles (cells, boxes, staging): it runs once per
-        call, between the device's launches."""
+        The host side is vectorised over the vehicles and runs once per call, before the launches."""
         e, K = self.engine, self.steps
         count = len(models)
         assert 0 < count <= self.batch and len(states) == len(ego_positions) == count, "batch size"
+        host = self._in.host
         for name in ("weights", "mean", "std", "rho"):
             values = np.stack([getattr(m, name) for m in models])             # (count, K, M, ...)
             assert values.shape[1:3] == (K, self.modes), "model shape must match the buffers"
-            self._mix.host[name][:count * K] = values.reshape((count * K,) + values.shape[2:])
+            host[name][:count * K] = values.reshape((count * K,) + values.shape[2:])
         index, weight = point_cells(e.grid, e.mapping, states)                 # (count, 16, 4), (count, 16)
         flat = np.ravel_multi_index(index.reshape(-1, 4).T, e.grid.shape).reshape(count, MAX_CELLS)
         flat += (np.arange(count) * (K + 1) * e.grid.size)[:, None]
-        self._i32.host["cell_index"][...] = -1
-        self._i32.host["cell_index"][:count * MAX_CELLS] = np.where(weight > 0, flat, -1).ravel()
-        self._f32.host["cell_mass"][...] = 0.0
-        self._f32.host["cell_mass"][:count * MAX_CELLS] = weight.ravel()
-        self._f32.host["ego"][...] = 0.0
-        self._f32.host["ego"][:count] = np.asarray(ego_positions, dtype=float).reshape(count, K, 2)
+        host["cell_index"][...] = -1
+        host["cell_index"][:count * MAX_CELLS] = np.where(weight > 0, flat, -1).ravel()
+        host["cell_mass"][...] = 0.0
+        host["cell_mass"][:count * MAX_CELLS] = weight.ravel()
+        host["ego"][...] = 0.0
+        host["ego"][:count] = np.asarray(ego_positions, dtype=float).reshape(count, K, 2)
         live = weight[..., None] > 0
-        first = (np.where(live, index, np.iinfo(int).max).min(axis=1), np.where(live, index, -1).max(axis=1))
-        boxes = support.boxes(e.grid, e.inputs, e.dt, first, self._stuck_cells)   # K+1 of ((count, 4), (count, 4))
-        sizes = self._stage_boxes(boxes, count)
-        for packed in (self._mix, self._f32, self._i32):
-            packed.upload()
+        first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
+                                np.where(live, index, -1).max(axis=1)], axis=1)   # (count, 8)
+        lo, hi, foreseen = self._plan(first)
+        sizes = self._stage_boxes(lo, hi, foreseen)
         if self._capacity is None or np.any(sizes > self._capacity):
             grown = sizes if self._capacity is None else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64))
-            self._capacity = grown
-            self._graph = self._capture()
+            self._resize(grown)
         self.replay()
-        self.wp.copy(self._summary_host, self.summary)
         self.wp.synchronize_device(e.device)
         summary = self._summary_host.numpy()[:count]
         p_step = summary[:, :K].copy()
-        if self.use_boxes:
-            for b in np.flatnonzero(~self._allowed_stuck(boxes, summary[:, K:])):
-                p_step[b] = self._exact(b, ego_positions[b])
+        unforeseen = ~foreseen & ((summary[:, K:2 * K] > 0) | (summary[:, 2 * K:] > 0))
+        for b in np.flatnonzero(unforeseen.any(axis=1)):
+            p_step[b] = self._exact(b, states[b], ego_positions[b])
         return p_step
 
-    def _stage_boxes(self, boxes: list, count: int) -> np.ndarray:
-        """Write the per-vehicle boxes of steps 0..K-1 and their prefix sums; returns the total
-        threads per step (K,) (vehicles past `count` get empty boxes)."""
-        lo, n, offsets = self._i32.host["box_lo"], self._i32.host["box_n"], self._i32.host["offsets"]
-        lo[...] = 0
-        n[...] = 0
-        for k in range(self.steps):
-            box_lo, box_hi = boxes[k]
-            lo[k, :count] = box_lo
-            n[k, :count] = box_hi - box_lo + 1
-        offsets[:, 0] = 0
-        offsets[:, 1:] = np.cumsum(np.prod(n, axis=2), axis=1)
-        return offsets[:, -1].astype(np.int64)
+    def _plan(self, first: np.ndarray) -> tuple:
+        """Step boxes of vehicles with initial boxes `first` (count, 8: lo, hi): lo, hi (count,
+        K + 1, 4) and foreseen (count, K), whether each step's box allowed for stuck cells."""
+        keys = [row.tobytes() for row in first.astype(np.int32)]
+        missing = [i for i, key in enumerate(keys) if key not in self._plans]
+        if missing:
+            if len(self._plans) + len(missing) > CACHED_PLANS:
+                self._plans.clear()
+            e = self.engine
+            boxes = support.boxes(e.grid, e.inputs, e.dt, (first[missing, :4], first[missing, 4:]), self._stuck_cells)
+            lo = np.stack([b[0] for b in boxes], axis=1)
+            hi = np.stack([b[1] for b in boxes], axis=1)
+            foreseen = np.stack([support.any_in(cells, lo[:, k], hi[:, k]) for k, cells in enumerate(self._stuck_cells)],
+                                axis=1)
+            for j, i in enumerate(missing):
+                self._plans[keys[i]] = (lo[j], hi[j], foreseen[j])
+        plans = [self._plans[key] for key in keys]
+        return tuple(np.stack(part) for part in zip(*plans))
 
-    def _allowed_stuck(self, boxes: list, stuck: np.ndarray) -> np.ndarray:
-        """Per vehicle (count,): whether every step with stuck mass (stuck (count, K)) had a box
-        that allowed for it (kept the old box)."""
-        allowed = np.ones(len(stuck), dtype=bool)
-        for k in range(self.steps):
-            lo, hi = boxes[k]
-            allowed &= (stuck[:, k] <= 0) | support.any_in(self._stuck_cells[k], lo, hi)
-        return allowed
+    def _stage_boxes(self, lo: np.ndarray, hi: np.ndarray, foreseen: np.ndarray) -> np.ndarray:
+        """Write the boxes of steps 0..K, the factored kernel's mid boxes and their prefix sums;
+        returns the threads each launch needs: the boxes' totals (K + 1), then the mid boxes' (K)
+        (vehicles past the count get empty boxes)."""
+        host, count, K = self._in.host, len(lo), self.steps
+        for name in ("box_lo", "box_n", "mid_lo", "mid_n", "foreseen"):
+            host[name][...] = 0
+        host["foreseen"][:count * K] = foreseen.ravel()
+        host["box_lo"][:, :count] = lo.transpose(1, 0, 2)
+        host["box_n"][:, :count] = (hi - lo + 1).transpose(1, 0, 2)
+        lateral = np.array([0, 1, 0, 1], dtype=bool)  # y and vy from the target box, x and vx from the source
+        host["mid_lo"][:, :count] = np.where(lateral, lo[:, 1:], lo[:, :-1]).transpose(1, 0, 2)
+        host["mid_n"][:, :count] = np.where(lateral, hi[:, 1:] - lo[:, 1:], hi[:, :-1] - lo[:, :-1]).transpose(1, 0, 2) + 1
+        totals = []
+        for n, offsets in ((host["box_n"], host["offsets"]), (host["mid_n"], host["mid_offsets"])):
+            offsets[:, 0] = 0
+            offsets[:, 1:] = np.cumsum(np.prod(n, axis=2), axis=1)
+            totals.append(offsets[:, -1])
+        return np.concatenate(totals).astype(np.int64)
 
-    def _exact(self, b: int, plan) -> np.ndarray:
+    def _exact(self, b: int, state, plan) -> np.ndarray:
         """Vehicle b's P_k recomputed with the engine's exact (box-probability-aware) boxes."""
         e, K = self.engine, self.steps
         b = int(b)
-        q = self.q[b * K:(b + 1) * K]
-        p, _, _ = e.run(q, self.p.numpy()[b, 0].reshape(e.grid.shape), "scatter")
+        p0 = Initial(state=tuple(state)).distribution(e.grid, e.mapping)
+        p, _, _ = e.run(self.q[b * K:(b + 1) * K], p0, "scatter")
         return e.collision(e.position_marginal(p), self.vehicle, self.ego_size, np.asarray(plan, dtype=float))
 
     def replay(self) -> None:
-        """Run the staged batch on the device (the graph on CUDA) without staging or reading back."""
+        """Upload the staged inputs, run the batch and fetch its summary (the graph on CUDA)."""
         if self._graph is not None:
             self.wp.capture_launch(self._graph)
         else:
             self._launch()
 
-    def _capture(self):
-        if not self.engine.device.startswith("cuda"):
-            return None
-        wp = self.wp
-        self._launch()  # compile and load every kernel before capturing
-        with wp.ScopedCapture(device=self.engine.device) as capture:
-            self._launch()
-        return capture.graph
+    def _resize(self, capacity: np.ndarray) -> None:
+        """Size the launches (and the factored intermediate) for `capacity` threads; recapture."""
+        self._capacity = capacity
+        if self.kernel == "factored":
+            self._h = self.wp.zeros((self.engine.inputs.ax.n, int(capacity[self.steps + 1:].max())),
+                                    dtype=self.wp.float32, device=self.engine.device)
+        self._graph = None
+        if self.engine.device.startswith("cuda") and self.use_boxes:  # (the states-with-mass launch syncs)
+            self._launch()  # compile and load every kernel before capturing
+            with self.wp.ScopedCapture(device=self.engine.device) as capture:
+                self._launch()
+            self._graph = capture.graph
+
+    def _velocity_sources(self) -> tuple:
+        """The factored kernel's tables of velocity sources, vx then vy (see `velocity_sources`)."""
+        from warpfrs.kernels import factored
+
+        e, wp = self.engine, self.wp
+        overflow = wp.zeros(1, dtype=wp.int32, device=e.device)
+        tables = []
+        for axis, n_a in ((2, e.inputs.ax.n), (3, e.inputs.ay.n)):
+            n = e.grid.axes[axis].n
+            index = wp.zeros((n_a, n), dtype=wp.vec2i, device=e.device)
+            weight = wp.zeros((n_a, n), dtype=wp.vec2, device=e.device)
+            wp.launch(factored.velocity_sources, dim=(n_a, n), inputs=[e.lattice, axis, index, weight, overflow],
+                      device=e.device)
+            tables += [index, weight]
+        if overflow.numpy()[0]:
+            raise InputError("grid: a velocity cell receives from more than two cells per input row; "
+                             "use kernel 'scatter'")
+        if e.inputs.ax.n > factored.MAX_AX:
+            raise InputError(f"inputs.ax: the factored kernel takes at most {factored.MAX_AX} rows, got "
+                             f"{e.inputs.ax.n}; use kernel 'scatter'")
+        return tuple(tables)
+
+    def _sources(self, lo: str, n: str, offsets: str, k: int):
+        """The kernels' Sources struct over step k's boxes named lo / n / offsets."""
+        views = self._in.views
+        S = self.engine.transfer.Sources()
+        S.lo, S.n, S.offsets = views[lo][k], views[n][k], views[offsets][k]
+        S.listed, S.list = 0, self.engine._no_list
+        return S
 
     def _launch(self) -> None:
         e, wp = self.engine, self.wp
         T, L, dev = e.transfer, e.lattice, e.device
         B, K, n_u = self.batch, self.steps, e.inputs.size
-        for arr in (self.p, self.outside, self.stuck, self.p_step, self.summary):
+        v = self._in.views
+        self._in.upload()
+        zeroed = (self.stuck, self.p_step, self.summary) + ((self.p, self.outside) if self.kernel == "scatter" else ())
+        for arr in zeroed:
             arr.zero_()
-        mix = self._mix.views
-        wp.launch(T.place, dim=B * MAX_CELLS, device=dev, inputs=[
-            self.p.reshape((B * (K + 1) * e.grid.size,)), self._i32.views["cell_index"], self._f32.views["cell_mass"]])
-        launch_box_probabilities(mix["weights"], mix["mean"], mix["std"], mix["rho"], e.inputs, self.q)
+        wp.launch(T.place, dim=B * MAX_CELLS, device=dev,
+                  inputs=[self.p.reshape((B * (K + 1) * e.grid.size,)), v["cell_index"], v["cell_mass"]])
+        launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
         e.normalisers(self.q, self.z)
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
-        for k in range(K):
-            if not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
-                e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * B)
-                continue
-            S = T.Sources()
-            S.lo, S.n, S.offsets = self.box_lo[k], self.box_n[k], self._i32.views["offsets"][k]
-            S.listed, S.list = 0, e._no_list
-            wp.launch(T.scatter, dim=(int(self._capacity[k]), n_u), device=dev,
-                      inputs=[L, self.p, q, z, self.outside, self.stuck, k, S])
+        if self.kernel == "factored":
+            self._factored_steps(z)
+        else:
+            self._scatter_steps(q, z)
         wp.launch(T.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
-                  inputs=[L, self.p, self.ego, self.half_length, self.half_width, self.p_step])
+                  inputs=[L, self.p, v["ego"], v["box_lo"], v["box_n"], self.half_length, self.half_width,
+                          self.p_step])
         wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.p_step, self.stuck, self.summary], device=dev)
+        wp.copy(self._summary_host, self.summary)
+
+    def _factored_steps(self, z) -> None:
+        from warpfrs.kernels import factored
+
+        e, wp, dev = self.engine, self.wp, self.engine.device
+        B, K, L = self.batch, self.steps, e.lattice
+        v = self._in.views
+        wp.launch(factored.shares, dim=self.c.shape, device=dev,
+                  inputs=[L, e.admissible_device(), self.q, self.z, self.c, v["box_lo"], v["box_n"], v["foreseen"], K,
+                          self.summary])
+        c = self.c.reshape((B, K) + self.c.shape[1:])
+        vx_index, vx_weight, vy_index, vy_weight = self._tables
+        for k in range(K):
+            src, dst = self._sources("box_lo", "box_n", "offsets", k), self._sources("box_lo", "box_n", "offsets", k + 1)
+            mid = self._sources("mid_lo", "mid_n", "mid_offsets", k)
+            wp.launch(factored.lateral, dim=int(self._capacity[K + 1 + k]), device=dev,
+                      inputs=[L, self.p, c, k, src, mid, vy_index, vy_weight, self._h])
+            wp.launch(factored.longitudinal, dim=int(self._capacity[k + 1]), device=dev,
+                      inputs=[L, self.p, z, k, src, mid, dst, vx_index, vx_weight, self._h, self.stuck])
+
+    def _scatter_steps(self, q, z) -> None:
+        e, wp = self.engine, self.wp
+        for k in range(self.steps):
+            if not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
+                e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
+                continue
+            wp.launch(e.transfer.scatter, dim=(int(self._capacity[k]), e.inputs.size), device=e.device,
+                      inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k,
+                              self._sources("box_lo", "box_n", "offsets", k)])
 
 
 class _Packed:
-    """Named arrays packed in one host buffer (pinned for CUDA) and one device buffer, so that
-    staging a call's inputs is a single copy; `views` alias the device buffer."""
+    """Named arrays of several dtypes packed in one host buffer (pinned for CUDA) and one device
+    buffer, so that staging a call's inputs is a single copy; `views` alias the device buffer."""
 
-    def __init__(self, wp, device: str, dtype, shapes: dict):
+    ALIGN = 16  # bytes
+
+    def __init__(self, wp, device: str, fields: dict):
         self.wp = wp
-        sizes = {name: int(np.prod(shape)) for name, shape in shapes.items()}
-        total = sum(sizes.values())
-        self.device_buffer = wp.zeros(total, dtype=dtype, device=device)
-        self.host_buffer = wp.zeros(total, dtype=dtype, device="cpu", pinned=device != "cpu")
-        flat_host = self.host_buffer.numpy()
-        item = wp.types.type_size_in_bytes(dtype)
-        self.host, self.views, offset = {}, {}, 0
-        for name, shape in shapes.items():
-            self.host[name] = flat_host[offset:offset + sizes[name]].reshape(shape)
-            self.views[name] = wp.array(ptr=self.device_buffer.ptr + offset * item, shape=shape, dtype=dtype,
+        layout, total = {}, 0
+        for name, (dtype, shape) in fields.items():
+            layout[name] = total
+            total += -(-int(np.prod(shape)) * wp.types.type_size_in_bytes(dtype) // self.ALIGN) * self.ALIGN
+        self.device_buffer = wp.zeros(total, dtype=wp.uint8, device=device)
+        self.host_buffer = wp.zeros(total, dtype=wp.uint8, device="cpu", pinned=device != "cpu")
+        raw = self.host_buffer.numpy()
+        self.host, self.views = {}, {}
+        for name, (dtype, shape) in fields.items():
+            vector = wp.types.type_is_vector(dtype)
+            host_shape = shape + ((dtype._length_,) if vector else ())
+            item = np.dtype(wp.dtype_to_numpy(dtype._wp_scalar_type_ if vector else dtype))
+            size = int(np.prod(host_shape)) * item.itemsize
+            self.host[name] = raw[layout[name]:layout[name] + size].view(item).reshape(host_shape)
+            self.views[name] = wp.array(ptr=self.device_buffer.ptr + layout[name], shape=shape, dtype=dtype,
                                         device=device)
-            offset += sizes[name]
 
     def upload(self) -> None:
         self.wp.copy(self.device_buffer, self.host_buffer)

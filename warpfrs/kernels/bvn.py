@@ -153,6 +153,23 @@ def box_corner(x0: wp.float64, x1: wp.float64, y0: wp.float64, y1: wp.float64, r
     return sign * bvn_upper(sx * h, sy * k, sx * sy * r, gl_x, gl_w)
 
 
+@wp.func
+def input_corner(mean: wp.vec2d, std: wp.vec2d, rho: wp.float64, a_lo: wp.vec2d, a_step: wp.vec2d, n_ax: int,
+                 n_ay: int, u: int, c: int, gl_x: wp.array(dtype=wp.float64),
+                 gl_w: wp.array(dtype=wp.float64)) -> wp.float64:
+    """Corner term c of input u's box (outermost boxes open) under one normal (mean, std, rho)."""
+    a = u / n_ay
+    b = u - a * n_ay
+    half = wp.float64(0.5)
+    c1 = a_lo[0] + a_step[0] * wp.float64(a)
+    c2 = a_lo[1] + a_step[1] * wp.float64(b)
+    x0 = standardise(c1 - half * a_step[0], mean[0], std[0], wp.where(a == 0, -1, 0))
+    x1 = standardise(c1 + half * a_step[0], mean[0], std[0], wp.where(a == n_ax - 1, 1, 0))
+    y0 = standardise(c2 - half * a_step[1], mean[1], std[1], wp.where(b == 0, -1, 0))
+    y1 = standardise(c2 + half * a_step[1], mean[1], std[1], wp.where(b == n_ay - 1, 1, 0))
+    return box_corner(x0, x1, y0, y1, rho, c, gl_x, gl_w)
+
+
 @wp.kernel
 def box_corners(mean: wp.array3d(dtype=wp.float64),      # (K, M, 2) m/s^2
                 std: wp.array3d(dtype=wp.float64),       # (K, M, 2) m/s^2
@@ -162,16 +179,8 @@ def box_corners(mean: wp.array3d(dtype=wp.float64),      # (K, M, 2) m/s^2
                 corners: wp.array4d(dtype=wp.float64)):  # (K, n_u, M, 4) out
     """One CDF evaluation per thread: corner c of input u's box under maneuver m at step k."""
     k, u, m, c = wp.tid()
-    a = u / n_ay
-    b = u - a * n_ay
-    half = wp.float64(0.5)
-    c1 = a_lo[0] + a_step[0] * wp.float64(a)
-    c2 = a_lo[1] + a_step[1] * wp.float64(b)
-    x0 = standardise(c1 - half * a_step[0], mean[k, m, 0], std[k, m, 0], wp.where(a == 0, -1, 0))
-    x1 = standardise(c1 + half * a_step[0], mean[k, m, 0], std[k, m, 0], wp.where(a == n_ax - 1, 1, 0))
-    y0 = standardise(c2 - half * a_step[1], mean[k, m, 1], std[k, m, 1], wp.where(b == 0, -1, 0))
-    y1 = standardise(c2 + half * a_step[1], mean[k, m, 1], std[k, m, 1], wp.where(b == n_ay - 1, 1, 0))
-    corners[k, u, m, c] = box_corner(x0, x1, y0, y1, rho[k, m], c, gl_x, gl_w)
+    corners[k, u, m, c] = input_corner(wp.vec2d(mean[k, m, 0], mean[k, m, 1]), wp.vec2d(std[k, m, 0], std[k, m, 1]),
+                                       rho[k, m], a_lo, a_step, n_ax, n_ay, u, c, gl_x, gl_w)
 
 
 @wp.kernel

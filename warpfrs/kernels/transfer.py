@@ -281,33 +281,31 @@ def deposit(L: Lattice, t: Targets, mass: float, dest: wp.array(dtype=float), st
 
 
 @wp.kernel
-def normaliser(L: Lattice, q: wp.array2d(dtype=float), z: wp.array2d(dtype=float)):
-    """z[k, vx cell * nvy + vy cell] = sum of q[k, u] over the inputs admissible in that velocity
-    cell; one thread per (step, cell), all steps in one launch."""
-    k, ivx, ivy = wp.tid()
-    vx = centre(L, 2, ivx)
-    vy = centre(L, 3, ivy)
+def normaliser(table: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float)):
+    """z[k, v] = sum of q[k, u] over the inputs admissible in velocity cell v (table[u, v] = 1,
+    from `admissibility`); one thread per (step, cell), all steps in one launch."""
+    k, v = wp.tid()
     total = float(0.0)
     for u in range(q.shape[1]):
-        ax, ay = input_accel(L, u)
-        if admissible(L, vx, vy, ax, ay):
+        if table[u, v] != 0:
             total += q[k, u]
-    z[k, ivx * L.n[3] + ivy] = total
+    z[k, v] = total
 
 
 @wp.kernel
 def admissibility(L: Lattice, table: wp.array3d(dtype=wp.int32)):
-    """table[vx cell, vy cell, u] = 1 where input u is admissible (the engine's static table)."""
-    ivx, ivy, u = wp.tid()
+    """table[u, vx cell, vy cell] = 1 where input u is admissible (the engine's static table)."""
+    u, ivx, ivy = wp.tid()
     ax, ay = input_accel(L, u)
-    table[ivx, ivy, u] = wp.where(admissible(L, centre(L, 2, ivx), centre(L, 3, ivy), ax, ay), 1, 0)
+    table[u, ivx, ivy] = wp.where(admissible(L, centre(L, 2, ivx), centre(L, 3, ivy), ax, ay), 1, 0)
 
 
 @wp.func
 def transfer(L: Lattice, i: int, ix: int, iy: int, ivx: int, ivy: int, u: int, p: wp.array(dtype=float),
-             q: wp.array(dtype=float), z: wp.array(dtype=float), p_next: wp.array(dtype=float),
+             qu: float, z: wp.array(dtype=float), p_next: wp.array(dtype=float),
              outside: wp.array2d(dtype=wp.float64), stuck: wp.array2d(dtype=wp.float64), k: int):
-    """State i = (ix, iy, ivx, ivy) sends its share for input u to its target cells atomically.
+    """State i = (ix, iy, ivx, ivy) sends its share for input u (box probability qu) to its target
+    cells atomically.
 
     `outside[k, :]` and `stuck[k, :]` receive the mass that leaves the grid or cannot move, spread
     over buckets (one float64 address would serialise millions of atomics on a GPU).
@@ -327,7 +325,7 @@ def transfer(L: Lattice, i: int, ix: int, iy: int, ivx: int, ivy: int, u: int, p
     ax, ay = input_accel(L, u)
     if not admissible(L, vx, vy, ax, ay):
         return
-    share = mass * q[u] / zi
+    share = mass * qu / zi
     if share > 0.0:
         deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), share, p_next, 1, 0, outside, k, bucket)
 
@@ -342,7 +340,7 @@ def scatter(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), 
     t, u = wp.tid()
     if covered(S, t):
         b, ix, iy, ivx, ivy, i = source(L, S, t)
-        transfer(L, i, ix, iy, ivx, ivy, u, p[b, k], q[b, k], z[b, k], p[b, k + 1], outside[b], stuck[b], k + 1)
+        transfer(L, i, ix, iy, ivx, ivy, u, p[b, k], q[b, k, u], z[b, k], p[b, k + 1], outside[b], stuck[b], k + 1)
 
 
 @wp.func
@@ -480,22 +478,30 @@ def place(p: wp.array(dtype=float), index: wp.array(dtype=int), mass: wp.array(d
 
 
 @wp.kernel
-def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dtype=wp.vec2), half_length: float,
+def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dtype=wp.vec2),
+                     box_lo: wp.array2d(dtype=wp.vec4i), box_n: wp.array2d(dtype=wp.vec4i), half_length: float,
                      half_width: float, p_step: wp.array2d(dtype=float)):
     """p_step[b, k] += mass of vehicle b's step k + 1 in velocity cell v on the position cells
     overlapping the ego; one thread per (vehicle, step, velocity cell), no position marginal
-    needed (the real-time path)."""
+    needed (the real-time path). Only the step's support box (box_lo / box_n[k + 1, b]) is read:
+    the rest of p may hold an earlier call's values."""
     b, k, v = wp.tid()
+    lo = box_lo[k + 1, b]
+    n = box_n[k + 1, b]
+    ivx = v / L.n[3]
+    ivy = v - ivx * L.n[3]
+    if ivx < lo[2] or ivx >= lo[2] + n[2] or ivy < lo[3] or ivy >= lo[3] + n[3]:
+        return
     e = ego[b, k]
     n_vel = L.n[2] * L.n[3]
-    x_first = wp.max(0, int(wp.ceil((e[0] - half_length - L.lo[0]) / L.step[0])))
-    y_first = wp.max(0, int(wp.ceil((e[1] - half_width - L.lo[1]) / L.step[1])))
+    x_first = wp.max(lo[0], int(wp.ceil((e[0] - half_length - L.lo[0]) / L.step[0])))
+    y_first = wp.max(lo[1], int(wp.ceil((e[1] - half_width - L.lo[1]) / L.step[1])))
     total = float(0.0)
-    for ix in range(x_first, L.n[0]):
+    for ix in range(x_first, lo[0] + n[0]):
         if centre(L, 0, ix) - e[0] >= half_length:
             break
         if wp.abs(centre(L, 0, ix) - e[0]) < half_length:
-            for iy in range(y_first, L.n[1]):
+            for iy in range(y_first, lo[1] + n[1]):
                 if centre(L, 1, iy) - e[1] >= half_width:
                     break
                 if wp.abs(centre(L, 1, iy) - e[1]) < half_width:

@@ -1,0 +1,196 @@
+"""One FRS step as two gathers, one per road axis, without atomics (the real-time path).
+
+Under input u = (ax, ay) the longitudinal pair (x, vx) moves with ax alone and the lateral pair
+(y, vy) with ay alone; only the share c(u | v) = q(u) / Z(v) of the source's velocity cell v
+(0 where u is not admissible) couples them. So the step factorises:
+- `lateral`: for every cell (x, y', vx, vy') of the `mid` box (x and vx of the source box, y and
+  vy of the target box) and every ax row a, h[a] sums over the ay rows the sources (x, y, vx, vy)
+  whose lateral move lands on (y', vy'), each times c and its mapping weights;
+- `longitudinal`: every target cell sums over the ax rows the cells of h[a] whose longitudinal
+  move lands on it.
+Per target cell that is 7 x 2 x 2 source reads and 63 shares, then 9 x 2 x 2 reads of h, instead of
+63 x 4 atomic adds; the result does not depend on thread order. It is the same step as
+`transfer.scatter`; off-grid shares are not tallied (the real-time path reads only P_k), stuck
+mass is.
+
+Where a velocity lands is a table per (input row, target cell) of its at most two source cells
+(`velocity_sources`), so clamping at the axis ends follows the scatter kernel exactly; a position
+moves by the same whole number of cells plus one fraction for every cell of its axis (`landing`).
+"""
+import warp as wp
+
+from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre, covered,
+                                      first_source, flat, snapped, sped)
+
+wp.set_module_options({"enable_backward": False})
+
+MAX_AX = 16  # ax rows the lateral pass keeps in registers (the paper has 9)
+vec_ax = wp.types.vector(length=MAX_AX, dtype=float)
+
+
+@wp.kernel
+def velocity_sources(L: Lattice, axis: int, index: wp.array2d(dtype=wp.vec2i), weight: wp.array2d(dtype=wp.vec2),
+                     overflow: wp.array(dtype=int)):
+    """index / weight[a, t]: the source cells of velocity axis `axis` (2: vx, 3: vy) whose move
+    under input row a lands on cell t, with their mapping weights (unused slots: weight 0).
+
+    Sources that land beyond half a cell off the axis are left out (no input reaching there is
+    admissible); at most two remain, `overflow` counts the cells where more would."""
+    a, t = wp.tid()
+    acc = L.a_lo[axis - 2] + L.a_step[axis - 2] * float(a)
+    n = L.n[axis]
+    first = first_source(L, t, acc * L.dt / L.step[axis])
+    found = int(0)
+    i0 = int(0)
+    i1 = int(0)
+    w0 = float(0.0)
+    w1 = float(0.0)
+    for s in range(wp.max(first, 0), wp.min(first + 4, n)):
+        f = sped(L, axis, s, acc)
+        if f >= -0.5 - SNAP and f <= float(n) - 0.5 + SNAP:
+            w = axis_weight(L, f, n, 1, t)
+            if w > 0.0:
+                if found == 0:
+                    i0 = s
+                    w0 = w
+                elif found == 1:
+                    i1 = s
+                    w1 = w
+                found += 1
+    if found > 2:
+        wp.atomic_add(overflow, 0, 1)
+    index[a, t] = wp.vec2i(i0, i1)
+    weight[a, t] = wp.vec2(w0, w1)
+
+
+@wp.func
+def landing(L: Lattice, axis: int, v: float, a: float):
+    """How every cell of position axis `axis` (0 or 1) moves with velocity v and acceleration a:
+    its mass lands `off` cells further with weight w0 and off + 1 cells further with weight w1."""
+    d = (v + v + a * L.dt) * 0.5 * L.dt / L.step[axis]
+    if L.split != 0:
+        g = snapped(d)
+        off = int(wp.floor(g))
+        w1 = g - float(off)
+        return off, 1.0 - w1, w1
+    return int(wp.floor(d + 0.5)), 1.0, 0.0
+
+
+@wp.func
+def inside(lo: wp.vec4i, n: wp.vec4i, axis: int, j: int) -> bool:
+    return j >= lo[axis] and j < lo[axis] + n[axis]
+
+
+@wp.func
+def box_index(lo: wp.vec4i, n: wp.vec4i, ix: int, iy: int, ivx: int, ivy: int) -> int:
+    """Position of cell (ix, iy, ivx, ivy) in the box (lo, n), in `box_cell`'s order."""
+    return (((ix - lo[0]) * n[1] + iy - lo[1]) * n[2] + ivx - lo[2]) * n[3] + ivy - lo[3]
+
+
+@wp.kernel
+def shares(L: Lattice, table: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
+           c: wp.array3d(dtype=float), box_lo: wp.array2d(dtype=wp.vec4i), box_n: wp.array2d(dtype=wp.vec4i),
+           foreseen: wp.array(dtype=int), steps: int, summary: wp.array2d(dtype=wp.float64)):
+    """c[r, u, v] = q[r, u] / z[r, v] where input u is admissible in velocity cell v, else 0, for
+    row r = b * K + k (vehicle b, step k).
+
+    Also marks (summary[b, 2 K + k] += 1) a velocity cell of vehicle b's step-k box that cannot move
+    (z = 0) although the box was planned without stuck cells (foreseen[r] = 0): the mass there
+    would stay outside the next box, so the caller must recompute that vehicle exactly."""
+    r, u, v = wp.tid()
+    s = float(0.0)
+    if table[u, v] != 0 and z[r, v] > 0.0:
+        s = q[r, u] / z[r, v]
+    c[r, u, v] = s
+    b = r / steps
+    k = r - b * steps
+    if u == 0 and z[r, v] <= 0.0 and foreseen[r] == 0:
+        lo = box_lo[k, b]
+        n = box_n[k, b]
+        if inside(lo, n, 2, v / L.n[3]) and inside(lo, n, 3, v % L.n[3]):
+            wp.atomic_add(summary, b, 2 * steps + k, wp.float64(1.0))
+
+
+@wp.kernel
+def lateral(L: Lattice, p: wp.array3d(dtype=float), c: wp.array4d(dtype=float), k: int, src: Sources,
+            mid: Sources, vy_index: wp.array2d(dtype=wp.vec2i), vy_weight: wp.array2d(dtype=wp.vec2),
+            h: wp.array2d(dtype=float)):
+    """h[a, t] for the t-th cell (x, y', vx, vy') of the mid boxes and every ax row a: the mass
+    that the inputs (a, any ay) move laterally from vehicle b's step k (p (B, K + 1, N), c (B, K,
+    n_u, velocity cells)) onto (y', vy').
+
+    The sources' mass for one ay row does not depend on a, so each is read once and spread over
+    the ax rows (at most MAX_AX, kept in registers); rows without mass skip their shares."""
+    t = wp.tid()
+    if not covered(mid, t):
+        return
+    b = batch_member(mid.offsets, t)
+    ix, iy, ivx, ivy = box_cell(mid.lo[b], mid.n[b], t - mid.offsets[b])
+    lo = src.lo[b]
+    n = src.n[b]
+    rows = vec_ax()
+    for ib in range(L.n_a[1]):
+        ay = L.a_lo[1] + L.a_step[1] * float(ib)
+        sources = vy_index[ib, ivy]
+        weights = vy_weight[ib, ivy]
+        for slot in range(2):
+            sb = sources[slot]
+            mass = float(0.0)
+            if weights[slot] > 0.0 and inside(lo, n, 3, sb):
+                off, w0, w1 = landing(L, 1, centre(L, 3, sb), ay)
+                sy = iy - off
+                if w0 > 0.0 and inside(lo, n, 1, sy):
+                    mass += p[b, k, flat(L, ix, sy, ivx, sb)] * w0
+                if w1 > 0.0 and inside(lo, n, 1, sy - 1):
+                    mass += p[b, k, flat(L, ix, sy - 1, ivx, sb)] * w1
+            if mass > 0.0:
+                mass *= weights[slot]
+                v = ivx * L.n[3] + sb
+                for a in range(MAX_AX):
+                    if a < L.n_a[0]:
+                        rows[a] += c[b, k, a * L.n_a[1] + ib, v] * mass
+    for a in range(MAX_AX):
+        if a < L.n_a[0]:
+            h[a, t] = rows[a]
+
+
+@wp.kernel
+def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=float), k: int, src: Sources,
+                 mid: Sources, dst: Sources, vx_index: wp.array2d(dtype=wp.vec2i),
+                 vx_weight: wp.array2d(dtype=wp.vec2), h: wp.array2d(dtype=float),
+                 stuck: wp.array3d(dtype=wp.float64)):
+    """p[b, k + 1] over vehicle b's target box: the mass h moves longitudinally onto each cell,
+    plus the cell's own mass where it cannot move (z[b, k, cell's velocity] = 0; tallied in
+    stuck[b, k + 1, bucket])."""
+    t = wp.tid()
+    if not covered(dst, t):
+        return
+    b = batch_member(dst.offsets, t)
+    ix, iy, ivx, ivy = box_cell(dst.lo[b], dst.n[b], t - dst.offsets[b])
+    j = flat(L, ix, iy, ivx, ivy)
+    lo = src.lo[b]
+    n = src.n[b]
+    total = float(0.0)
+    if z[b, k, ivx * L.n[3] + ivy] <= 0.0:
+        if inside(lo, n, 0, ix) and inside(lo, n, 1, iy) and inside(lo, n, 2, ivx) and inside(lo, n, 3, ivy):
+            total = p[b, k, j]
+            if total > 0.0:
+                wp.atomic_add(stuck, b, k + 1, t % stuck.shape[2], wp.float64(total))
+    m_lo = mid.lo[b]
+    m_n = mid.n[b]
+    base = mid.offsets[b]
+    for a in range(L.n_a[0]):
+        ax = L.a_lo[0] + L.a_step[0] * float(a)
+        sources = vx_index[a, ivx]
+        weights = vx_weight[a, ivx]
+        for slot in range(2):
+            sa = sources[slot]
+            wa = weights[slot]
+            if wa > 0.0 and inside(m_lo, m_n, 2, sa):
+                off, w0, w1 = landing(L, 0, centre(L, 2, sa), ax)
+                sx = ix - off
+                if w0 > 0.0 and inside(m_lo, m_n, 0, sx):
+                    total += h[a, base + box_index(m_lo, m_n, sx, iy, sa, ivy)] * wa * w0
+                if w1 > 0.0 and inside(m_lo, m_n, 0, sx - 1):
+                    total += h[a, base + box_index(m_lo, m_n, sx - 1, iy, sa, ivy)] * wa * w1
+    p[b, k + 1, j] = total
