@@ -95,6 +95,7 @@ def test_scatter_over_boxes_of_several_vehicles(device):
     counts = [support.box_size(box) for box in boxes]
     S.offsets = wp.array([0, counts[0], counts[0] + counts[1]], dtype=wp.int32, device=device)
     S.listed, S.list = 0, wp.zeros(1, dtype=wp.int32, device=device)
+    S.sheared, S.x_start, S.y_start = 0, engine._no_rows, engine._no_rows
     wp.launch(T.scatter, dim=(sum(counts) + 37, n_u), inputs=[engine.lattice, pw, q, z, acc, acc, 0, S],
               device=device)
     for b in range(2):

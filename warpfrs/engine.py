@@ -55,6 +55,7 @@ class Engine:
         self._mixing = {}  # the Markov mixing's priorities and normaliser, for the last (gamma, prio)
         self._no_list = self.wp.zeros(1, dtype=self.wp.int32, device=device)  # placeholders in Sources
         self._no_box = self.wp.zeros(1, dtype=self.wp.vec4i, device=device)
+        self._no_rows = self.wp.zeros((1, 1), dtype=self.wp.int32, device=device)
 
     def _lattice(self):
         wp, g, c = self.wp, self.grid, self.constraints
@@ -166,6 +167,7 @@ class Engine:
         device-to-host sync; the list of states with mass on the CPU, or where no box is given."""
         wp, dev = self.wp, self.device
         S = self.transfer.Sources()
+        S.sheared, S.x_start, S.y_start = 0, self._no_rows, self._no_rows
         if dev == "cpu" or any(box is None for box in boxes):
             lists = [np.flatnonzero(row) for row in p_k.numpy()]
             counts = [len(x) for x in lists]

@@ -58,6 +58,7 @@ class RealtimeFRS:
             "cell_mass": (wp.float32, (B * MAX_CELLS,)), "ego": (wp.vec2, (B, K)),
             "cell_index": (wp.int32, (B * MAX_CELLS,)), "foreseen": (wp.int32, (B * K,)),
             "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)), "offsets": (wp.int32, (K + 1, B + 1)),
+            "x_start": (wp.int32, (K + 1, B, engine.grid.vx.n)), "y_start": (wp.int32, (K + 1, B, engine.grid.vy.n)),
             "mid_lo": (wp.vec4i, (K, B)), "mid_n": (wp.vec4i, (K, B)), "mid_offsets": (wp.int32, (K, B + 1))})
         self.q = wp.zeros((B * K, n_u), dtype=wp.float32, device=dev)
         self.z = wp.zeros((B * K, nvel), dtype=wp.float32, device=dev)
@@ -68,12 +69,11 @@ class RealtimeFRS:
         self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
         if self.kernel == "factored":
-            self.c = wp.zeros((B * K, n_u, nvel), dtype=wp.float32, device=dev)
             self._tables = self._velocity_sources()
         else:
             self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
         self._stuck_cells = [~engine.admissible_table().any(axis=2)] * K
-        self._plans = {}  # initial box (8 ints as bytes) -> (step boxes' lo, hi (K + 1, 4), foreseen (K,))
+        self._plans = {}  # initial box (8 ints as bytes) -> its steps' regions (see `_plan`)
         self._capacity = None  # threads per launch the current graph (or plan) was sized for
         self._h = None  # the factored kernel's intermediate, sized with the capacity
         self._graph = None
@@ -107,8 +107,9 @@ class RealtimeFRS:
         live = weight[..., None] > 0
         first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
                                 np.where(live, index, -1).max(axis=1)], axis=1)   # (count, 8)
-        lo, hi, foreseen = self._plan(first)
-        sizes = self._stage_boxes(lo, hi, foreseen)
+        plan = self._plan(first)
+        foreseen = plan[-1]
+        sizes = self._stage_regions(*plan)
         if self._capacity is None or np.any(sizes > self._capacity):
             grown = sizes if self._capacity is None else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64))
             self._resize(grown)
@@ -122,41 +123,42 @@ class RealtimeFRS:
         return p_step
 
     def _plan(self, first: np.ndarray) -> tuple:
-        """Step boxes of vehicles with initial boxes `first` (count, 8: lo, hi): lo, hi (count,
-        K + 1, 4) and foreseen (count, K), whether each step's box allowed for stuck cells."""
+        """The sheared regions (`support.sheared`) of steps 0..K of vehicles with initial boxes
+        `first` (count, 8: lo, hi): lo, n (count, K + 1, 4), x_start (count, K + 1, nvx), y_start
+        (count, K + 1, nvy), and foreseen (count, K), whether each step allowed for stuck cells."""
         keys = [row.tobytes() for row in first.astype(np.int32)]
         missing = [i for i, key in enumerate(keys) if key not in self._plans]
         if missing:
             if len(self._plans) + len(missing) > CACHED_PLANS:
                 self._plans.clear()
             e = self.engine
-            boxes = support.boxes(e.grid, e.inputs, e.dt, (first[missing, :4], first[missing, 4:]), self._stuck_cells)
-            lo = np.stack([b[0] for b in boxes], axis=1)
-            hi = np.stack([b[1] for b in boxes], axis=1)
-            foreseen = np.stack([support.any_in(cells, lo[:, k], hi[:, k]) for k, cells in enumerate(self._stuck_cells)],
-                                axis=1)
+            steps = support.sheared(e.grid, e.inputs, e.dt, (first[missing, :4], first[missing, 4:]), self._stuck_cells)
+            parts = [np.stack([step[i] for step in steps], axis=1) for i in range(4)]
+            foreseen = np.stack([step[4] for step in steps[:-1]], axis=1)
             for j, i in enumerate(missing):
-                self._plans[keys[i]] = (lo[j], hi[j], foreseen[j])
+                self._plans[keys[i]] = tuple(part[j] for part in parts) + (foreseen[j],)
         plans = [self._plans[key] for key in keys]
         return tuple(np.stack(part) for part in zip(*plans))
 
-    def _stage_boxes(self, lo: np.ndarray, hi: np.ndarray, foreseen: np.ndarray) -> np.ndarray:
-        """Write the boxes of steps 0..K, the factored kernel's mid boxes and their prefix sums;
-        returns the threads each launch needs: the boxes' totals (K + 1), then the mid boxes' (K)
-        (vehicles past the count get empty boxes)."""
+    def _stage_regions(self, lo, n, x_start, y_start, foreseen) -> np.ndarray:
+        """Write the regions of steps 0..K, the factored kernel's mid regions and their prefix
+        sums; returns the threads each launch needs: the regions' totals (K + 1), then the mid
+        regions' (K) (vehicles past the count get empty regions)."""
         host, count, K = self._in.host, len(lo), self.steps
-        for name in ("box_lo", "box_n", "mid_lo", "mid_n", "foreseen"):
+        for name in ("box_lo", "box_n", "x_start", "y_start", "mid_lo", "mid_n", "foreseen"):
             host[name][...] = 0
         host["foreseen"][:count * K] = foreseen.ravel()
         host["box_lo"][:, :count] = lo.transpose(1, 0, 2)
-        host["box_n"][:, :count] = (hi - lo + 1).transpose(1, 0, 2)
-        lateral = np.array([0, 1, 0, 1], dtype=bool)  # y and vy from the target box, x and vx from the source
+        host["box_n"][:, :count] = n.transpose(1, 0, 2)
+        host["x_start"][:, :count] = x_start.transpose(1, 0, 2)
+        host["y_start"][:, :count] = y_start.transpose(1, 0, 2)
+        lateral = np.array([0, 1, 0, 1], dtype=bool)  # y and vy from the target region, x and vx from the source
         host["mid_lo"][:, :count] = np.where(lateral, lo[:, 1:], lo[:, :-1]).transpose(1, 0, 2)
-        host["mid_n"][:, :count] = np.where(lateral, hi[:, 1:] - lo[:, 1:], hi[:, :-1] - lo[:, :-1]).transpose(1, 0, 2) + 1
+        host["mid_n"][:, :count] = np.where(lateral, n[:, 1:], n[:, :-1]).transpose(1, 0, 2)
         totals = []
-        for n, offsets in ((host["box_n"], host["offsets"]), (host["mid_n"], host["mid_offsets"])):
+        for sizes, offsets in ((host["box_n"], host["offsets"]), (host["mid_n"], host["mid_offsets"])):
             offsets[:, 0] = 0
-            offsets[:, 1:] = np.cumsum(np.prod(n, axis=2), axis=1)
+            offsets[:, 1:] = np.cumsum(np.prod(sizes, axis=2), axis=1)
             totals.append(offsets[:, -1])
         return np.concatenate(totals).astype(np.int64)
 
@@ -210,12 +212,27 @@ class RealtimeFRS:
                              f"{e.inputs.ax.n}; use kernel 'scatter'")
         return tuple(tables)
 
-    def _sources(self, lo: str, n: str, offsets: str, k: int):
-        """The kernels' Sources struct over step k's boxes named lo / n / offsets."""
+    def _sources(self, k: int, mid: bool = False):
+        """The kernels' Sources struct over step k's regions, or (mid) the factored kernel's mid
+        regions of the move from step k: x and vx of step k's region, y and vy of step k + 1's."""
         views = self._in.views
         S = self.engine.transfer.Sources()
-        S.lo, S.n, S.offsets = views[lo][k], views[n][k], views[offsets][k]
+        prefix = "mid_" if mid else "box_"
+        S.lo, S.n = views[prefix + "lo"][k], views[prefix + "n"][k]
+        S.offsets = views["mid_offsets" if mid else "offsets"][k]
         S.listed, S.list = 0, self.engine._no_list
+        S.sheared, S.x_start, S.y_start = 1, views["x_start"][k], views["y_start"][k + 1 if mid else k]
+        return S
+
+    def _all_regions(self):
+        """Every step's regions in one Sources struct, row k * B + b (for the collision sums)."""
+        views, B, K = self._in.views, self.batch, self.steps
+        S = self.engine.transfer.Sources()
+        S.lo, S.n = views["box_lo"].reshape(((K + 1) * B,)), views["box_n"].reshape(((K + 1) * B,))
+        S.offsets, S.listed, S.list = views["offsets"][0], 0, self.engine._no_list
+        S.sheared = 1
+        S.x_start = views["x_start"].reshape(((K + 1) * B, self.engine.grid.vx.n))
+        S.y_start = views["y_start"].reshape(((K + 1) * B, self.engine.grid.vy.n))
         return S
 
     def _launch(self) -> None:
@@ -234,31 +251,28 @@ class RealtimeFRS:
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
         if self.kernel == "factored":
-            self._factored_steps(z)
+            self._factored_steps(q, z)
         else:
             self._scatter_steps(q, z)
         wp.launch(T.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
-                  inputs=[L, self.p, v["ego"], v["box_lo"], v["box_n"], self.half_length, self.half_width,
-                          self.p_step])
+                  inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.p_step])
         wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.p_step, self.stuck, self.summary], device=dev)
         wp.copy(self._summary_host, self.summary)
 
-    def _factored_steps(self, z) -> None:
+    def _factored_steps(self, q, z) -> None:
         from warpfrs.kernels import factored
 
         e, wp, dev = self.engine, self.wp, self.engine.device
-        B, K, L = self.batch, self.steps, e.lattice
+        K, L = self.steps, e.lattice
         v = self._in.views
-        wp.launch(factored.shares, dim=self.c.shape, device=dev,
-                  inputs=[L, e.admissible_device(), self.q, self.z, self.c, v["box_lo"], v["box_n"], v["foreseen"], K,
-                          self.summary])
-        c = self.c.reshape((B, K) + self.c.shape[1:])
+        table = e.admissible_device()
+        wp.launch(factored.unforeseen, dim=self.z.shape, device=dev,
+                  inputs=[L, self.z, v["box_lo"], v["box_n"], v["foreseen"], K, self.summary])
         vx_index, vx_weight, vy_index, vy_weight = self._tables
         for k in range(K):
-            src, dst = self._sources("box_lo", "box_n", "offsets", k), self._sources("box_lo", "box_n", "offsets", k + 1)
-            mid = self._sources("mid_lo", "mid_n", "mid_offsets", k)
+            src, dst, mid = self._sources(k), self._sources(k + 1), self._sources(k, mid=True)
             wp.launch(factored.lateral, dim=int(self._capacity[K + 1 + k]), device=dev,
-                      inputs=[L, self.p, c, k, src, mid, vy_index, vy_weight, self._h])
+                      inputs=[L, self.p, table, q, z, k, src, mid, vy_index, vy_weight, self._h])
             wp.launch(factored.longitudinal, dim=int(self._capacity[k + 1]), device=dev,
                       inputs=[L, self.p, z, k, src, mid, dst, vx_index, vx_weight, self._h, self.stuck])
 
@@ -269,8 +283,7 @@ class RealtimeFRS:
                 e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
                 continue
             wp.launch(e.transfer.scatter, dim=(int(self._capacity[k]), e.inputs.size), device=e.device,
-                      inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k,
-                              self._sources("box_lo", "box_n", "offsets", k)])
+                      inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k)])
 
 
 class _Packed:

@@ -74,3 +74,82 @@ def boxes(grid: Grid, inputs: Inputs, dt: float, first: tuple, stuck_cells: list
         lo, hi = out[-1]
         out.append(next_box(grid, inputs, dt, out[-1], any_in(stuck, lo, hi)))
     return out
+
+
+EMPTY = 1 << 30  # the bounds (EMPTY, -EMPTY) of a velocity row that holds no cell
+
+
+def sheared(grid: Grid, inputs: Inputs, dt: float, first: tuple, stuck_cells: list) -> list:
+    """Sheared regions of steps 0..K for B vehicles, tighter than the boxes: the support of each
+    road pair (x, vx) and (y, vy) is bounded row by row, a position range per velocity cell, so
+    fast cells may sit further ahead than slow ones (in a box the spread of velocities widens the
+    position range every step). The pairs move independently (ax drives x and vx, ay y and vy), so
+    the support lies in the product of the two.
+
+    first: (lo, hi) (B, 4) bounds of p[0]; stuck_cells as in `boxes`. Returns per step (lo, n,
+    x_start, y_start, foreseen): every row of a pair gets one width, the region's cells being
+    (x_start[b, vx] + rx, y_start[b, vy] + ry, vx, vy) for rx < n[b, 0], ry < n[b, 1], vx in
+    lo[b, 2] + [0, n[b, 2]), vy in lo[b, 3] + [0, n[b, 3]) (lo[:, :2] = 0); foreseen (B,) whether
+    the step's velocity box allowed for stuck cells."""
+    lo, hi = (np.asarray(b) for b in first)
+    pairs = []
+    for pos, vel in ((0, 2), (1, 3)):  # per pair: tight position bounds per velocity row, (B, n_vel)
+        rows = np.arange(grid.axes[vel].n)
+        live = (rows >= lo[:, vel, None]) & (rows <= hi[:, vel, None])
+        pairs.append((np.where(live, lo[:, pos, None], EMPTY), np.where(live, hi[:, pos, None], -EMPTY)))
+    out = []
+    for k in range(len(stuck_cells) + 1):
+        out.append(_launch_form(grid, pairs, stuck_cells[k] if k < len(stuck_cells) else None))
+        if k < len(stuck_cells):
+            stick = out[-1][4]
+            pairs = [_advance_rows(grid, inputs, dt, pos, vel, rows_lo, rows_hi, stick)
+                     for (pos, vel), (rows_lo, rows_hi) in zip(((0, 2), (1, 3)), pairs)]
+    return out
+
+
+def _advance_rows(grid: Grid, inputs: Inputs, dt: float, pos: int, vel: int, rows_lo, rows_hi, stick):
+    """Row bounds after one move of dt: source row j under acceleration a lands on velocity rows
+    floor(j + a dt / step) and the next (clamped to the axis), its positions shifted by the
+    displacement (2 v_j + a dt) dt / 2 as in `next_box`; stuck mass stays (where stick)."""
+    p_axis, v_axis = grid.axes[pos], grid.axes[vel]
+    acc = (inputs.ax if pos == 0 else inputs.ay).centres
+    n_vel = v_axis.n
+    j = np.arange(n_vel)
+    new_lo = np.full(rows_lo.shape, EMPTY)
+    new_hi = np.full(rows_hi.shape, -EMPTY)
+    live = rows_lo <= rows_hi
+    for a in acc:
+        d = (2 * v_axis.centres + a * dt) * dt / 2 / p_axis.step
+        src_lo = np.where(live, rows_lo + np.floor(d - SLACK).astype(int), EMPTY)
+        src_hi = np.where(live, rows_hi + np.floor(d + SLACK).astype(int) + 1, -EMPTY)
+        f = j + a * dt / v_axis.step
+        t_min, t_max = np.floor(f - SLACK).astype(int), np.floor(f + SLACK).astype(int) + 1
+        for offset in range(3):  # floor(f) and floor(f) + 1, either side of a rounding
+            t = t_min + offset
+            keep = t <= t_max
+            t = np.clip(t[keep], 0, n_vel - 1)
+            np.minimum.at(new_lo, (slice(None), t), src_lo[:, keep])
+            np.maximum.at(new_hi, (slice(None), t), src_hi[:, keep])
+    stick = np.asarray(stick)[:, None]
+    new_lo = np.where(stick, np.minimum(new_lo, rows_lo), new_lo)
+    new_hi = np.where(stick, np.maximum(new_hi, rows_hi), new_hi)
+    new_lo, new_hi = np.maximum(new_lo, 0), np.minimum(new_hi, p_axis.n - 1)
+    empty = new_lo > new_hi
+    return np.where(empty, EMPTY, new_lo), np.where(empty, -EMPTY, new_hi)
+
+
+def _launch_form(grid: Grid, pairs: list, stuck):
+    """(lo, n, x_start, y_start, foreseen) of row bounds `pairs` (see `sheared`)."""
+    B = pairs[0][0].shape[0]
+    lo, n = np.zeros((B, 4), dtype=int), np.zeros((B, 4), dtype=int)
+    starts = []
+    for axis, (pos, vel), (rows_lo, rows_hi) in zip((0, 1), ((0, 2), (1, 3)), pairs):
+        live = rows_lo <= rows_hi
+        first = np.where(live.any(axis=1), live.argmax(axis=1), 0)
+        last = np.where(live.any(axis=1), live.shape[1] - 1 - live[:, ::-1].argmax(axis=1), -1)
+        width = np.where(live, rows_hi - rows_lo + 1, 0).max(axis=1)
+        lo[:, vel], n[:, vel], n[:, pos] = first, last - first + 1, width
+        starts.append(np.where(live, np.clip(np.minimum(rows_lo, grid.axes[pos].n - width[:, None]), 0, None), 0))
+    n[(n == 0).any(axis=1)] = 0  # no cell in one pair: no cell at all
+    foreseen = np.zeros(B, dtype=bool) if stuck is None else any_in(stuck, lo, lo + np.maximum(n, 1) - 1)
+    return lo, n, starts[0], starts[1], foreseen

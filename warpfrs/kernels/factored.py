@@ -8,8 +8,8 @@ Under input u = (ax, ay) the longitudinal pair (x, vx) moves with ax alone and t
   whose lateral move lands on (y', vy'), each times c and its mapping weights;
 - `longitudinal`: every target cell sums over the ax rows the cells of h[a] whose longitudinal
   move lands on it.
-Per target cell that is 7 x 2 x 2 source reads and 63 shares, then 9 x 2 x 2 reads of h, instead of
-63 x 4 atomic adds; the result does not depend on thread order. It is the same step as
+Per target cell that is 7 x 2 x 2 source reads and 63 shares q(u) / Z(v), then 9 x 2 x 2 reads of
+h, instead of 63 x 4 atomic adds; the result does not depend on thread order. It is the same step as
 `transfer.scatter`; off-grid shares are not tallied (the real-time path reads only P_k), stuck
 mass is.
 
@@ -19,8 +19,8 @@ moves by the same whole number of cells plus one fraction for every cell of its 
 """
 import warp as wp
 
-from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre, covered,
-                                      first_source, flat, snapped, sped)
+from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, centre, covered, first_source,
+                                      flat, in_row, region_cell, region_index, snapped, sped)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -81,30 +81,18 @@ def inside(lo: wp.vec4i, n: wp.vec4i, axis: int, j: int) -> bool:
     return j >= lo[axis] and j < lo[axis] + n[axis]
 
 
-@wp.func
-def box_index(lo: wp.vec4i, n: wp.vec4i, ix: int, iy: int, ivx: int, ivy: int) -> int:
-    """Position of cell (ix, iy, ivx, ivy) in the box (lo, n), in `box_cell`'s order."""
-    return (((ix - lo[0]) * n[1] + iy - lo[1]) * n[2] + ivx - lo[2]) * n[3] + ivy - lo[3]
-
-
 @wp.kernel
-def shares(L: Lattice, table: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-           c: wp.array3d(dtype=float), box_lo: wp.array2d(dtype=wp.vec4i), box_n: wp.array2d(dtype=wp.vec4i),
-           foreseen: wp.array(dtype=int), steps: int, summary: wp.array2d(dtype=wp.float64)):
-    """c[r, u, v] = q[r, u] / z[r, v] where input u is admissible in velocity cell v, else 0, for
-    row r = b * K + k (vehicle b, step k).
-
-    Also marks (summary[b, 2 K + k] += 1) a velocity cell of vehicle b's step-k box that cannot move
-    (z = 0) although the box was planned without stuck cells (foreseen[r] = 0): the mass there
-    would stay outside the next box, so the caller must recompute that vehicle exactly."""
-    r, u, v = wp.tid()
-    s = float(0.0)
-    if table[u, v] != 0 and z[r, v] > 0.0:
-        s = q[r, u] / z[r, v]
-    c[r, u, v] = s
-    b = r / steps
-    k = r - b * steps
-    if u == 0 and z[r, v] <= 0.0 and foreseen[r] == 0:
+def unforeseen(L: Lattice, z: wp.array2d(dtype=float), box_lo: wp.array2d(dtype=wp.vec4i),
+               box_n: wp.array2d(dtype=wp.vec4i), foreseen: wp.array(dtype=int), steps: int,
+               summary: wp.array2d(dtype=wp.float64)):
+    """summary[b, 2 K + k] += 1 for each velocity cell v of vehicle b's step-k box that cannot move
+    (z[r, v] = 0, r = b * K + k) although the box was planned without stuck cells (foreseen[r] =
+    0): the mass there would stay outside the next box, so the caller must recompute that vehicle
+    exactly."""
+    r, v = wp.tid()
+    if z[r, v] <= 0.0 and foreseen[r] == 0:
+        b = r / steps
+        k = r - b * steps
         lo = box_lo[k, b]
         n = box_n[k, b]
         if inside(lo, n, 2, v / L.n[3]) and inside(lo, n, 3, v % L.n[3]):
@@ -112,22 +100,20 @@ def shares(L: Lattice, table: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=fl
 
 
 @wp.kernel
-def lateral(L: Lattice, p: wp.array3d(dtype=float), c: wp.array4d(dtype=float), k: int, src: Sources,
-            mid: Sources, vy_index: wp.array2d(dtype=wp.vec2i), vy_weight: wp.array2d(dtype=wp.vec2),
-            h: wp.array2d(dtype=float)):
+def lateral(L: Lattice, p: wp.array3d(dtype=float), table: wp.array2d(dtype=wp.int32), q: wp.array3d(dtype=float),
+            z: wp.array3d(dtype=float), k: int, src: Sources, mid: Sources, vy_index: wp.array2d(dtype=wp.vec2i),
+            vy_weight: wp.array2d(dtype=wp.vec2), h: wp.array2d(dtype=float)):
     """h[a, t] for the t-th cell (x, y', vx, vy') of the mid boxes and every ax row a: the mass
-    that the inputs (a, any ay) move laterally from vehicle b's step k (p (B, K + 1, N), c (B, K,
-    n_u, velocity cells)) onto (y', vy').
+    that the inputs (a, any ay) move laterally from vehicle b's step k (p (B, K + 1, N), q (B, K,
+    n_u), z (B, K, velocity cells), admissibility table[u, v]) onto (y', vy').
 
-    The sources' mass for one ay row does not depend on a, so each is read once and spread over
-    the ax rows (at most MAX_AX, kept in registers); rows without mass skip their shares."""
+    The sources' mass for one ay row does not depend on a, so each is read once, divided by its
+    Z and spread over the ax rows (at most MAX_AX, kept in registers); rows without mass skip."""
     t = wp.tid()
     if not covered(mid, t):
         return
     b = batch_member(mid.offsets, t)
-    ix, iy, ivx, ivy = box_cell(mid.lo[b], mid.n[b], t - mid.offsets[b])
-    lo = src.lo[b]
-    n = src.n[b]
+    ix, iy, ivx, ivy = region_cell(mid, b, t - mid.offsets[b])
     rows = vec_ax()
     for ib in range(L.n_a[1]):
         ay = L.a_lo[1] + L.a_step[1] * float(ib)
@@ -136,19 +122,21 @@ def lateral(L: Lattice, p: wp.array3d(dtype=float), c: wp.array4d(dtype=float), 
         for slot in range(2):
             sb = sources[slot]
             mass = float(0.0)
-            if weights[slot] > 0.0 and inside(lo, n, 3, sb):
+            if weights[slot] > 0.0:
                 off, w0, w1 = landing(L, 1, centre(L, 3, sb), ay)
                 sy = iy - off
-                if w0 > 0.0 and inside(lo, n, 1, sy):
+                if w0 > 0.0 and in_row(src, b, 1, sy, sb):
                     mass += p[b, k, flat(L, ix, sy, ivx, sb)] * w0
-                if w1 > 0.0 and inside(lo, n, 1, sy - 1):
+                if w1 > 0.0 and in_row(src, b, 1, sy - 1, sb):
                     mass += p[b, k, flat(L, ix, sy - 1, ivx, sb)] * w1
-            if mass > 0.0:
-                mass *= weights[slot]
-                v = ivx * L.n[3] + sb
+            v = ivx * L.n[3] + sb
+            if mass > 0.0 and z[b, k, v] > 0.0:
+                scale = mass * weights[slot] / z[b, k, v]
                 for a in range(MAX_AX):
                     if a < L.n_a[0]:
-                        rows[a] += c[b, k, a * L.n_a[1] + ib, v] * mass
+                        u = a * L.n_a[1] + ib
+                        if table[u, v] != 0:
+                            rows[a] += q[b, k, u] * scale
     for a in range(MAX_AX):
         if a < L.n_a[0]:
             h[a, t] = rows[a]
@@ -166,18 +154,13 @@ def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=flo
     if not covered(dst, t):
         return
     b = batch_member(dst.offsets, t)
-    ix, iy, ivx, ivy = box_cell(dst.lo[b], dst.n[b], t - dst.offsets[b])
+    ix, iy, ivx, ivy = region_cell(dst, b, t - dst.offsets[b])
     j = flat(L, ix, iy, ivx, ivy)
-    lo = src.lo[b]
-    n = src.n[b]
     total = float(0.0)
-    if z[b, k, ivx * L.n[3] + ivy] <= 0.0:
-        if inside(lo, n, 0, ix) and inside(lo, n, 1, iy) and inside(lo, n, 2, ivx) and inside(lo, n, 3, ivy):
-            total = p[b, k, j]
-            if total > 0.0:
-                wp.atomic_add(stuck, b, k + 1, t % stuck.shape[2], wp.float64(total))
-    m_lo = mid.lo[b]
-    m_n = mid.n[b]
+    if z[b, k, ivx * L.n[3] + ivy] <= 0.0 and in_row(src, b, 0, ix, ivx) and in_row(src, b, 1, iy, ivy):
+        total = p[b, k, j]
+        if total > 0.0:
+            wp.atomic_add(stuck, b, k + 1, t % stuck.shape[2], wp.float64(total))
     base = mid.offsets[b]
     for a in range(L.n_a[0]):
         ax = L.a_lo[0] + L.a_step[0] * float(a)
@@ -186,11 +169,11 @@ def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=flo
         for slot in range(2):
             sa = sources[slot]
             wa = weights[slot]
-            if wa > 0.0 and inside(m_lo, m_n, 2, sa):
+            if wa > 0.0:
                 off, w0, w1 = landing(L, 0, centre(L, 2, sa), ax)
                 sx = ix - off
-                if w0 > 0.0 and inside(m_lo, m_n, 0, sx):
-                    total += h[a, base + box_index(m_lo, m_n, sx, iy, sa, ivy)] * wa * w0
-                if w1 > 0.0 and inside(m_lo, m_n, 0, sx - 1):
-                    total += h[a, base + box_index(m_lo, m_n, sx - 1, iy, sa, ivy)] * wa * w1
+                if w0 > 0.0 and in_row(mid, b, 0, sx, sa):
+                    total += h[a, base + region_index(mid, b, sx, iy, sa, ivy)] * wa * w0
+                if w1 > 0.0 and in_row(mid, b, 0, sx - 1, sa):
+                    total += h[a, base + region_index(mid, b, sx - 1, iy, sa, ivy)] * wa * w1
     p[b, k + 1, j] = total

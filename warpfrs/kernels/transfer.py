@@ -163,7 +163,9 @@ def cell(L: Lattice, i: int):
 @wp.struct
 class Sources:
     """The states a launch covers, for B vehicles: vehicle b owns threads offsets[b] ..
-    offsets[b + 1] - 1, which walk its index box (lo[b], n[b]) or, when listed = 1, list[t].
+    offsets[b + 1] - 1, which walk its region or, when listed = 1, list[t]. A region is the index
+    box (lo[b], n[b]) or, when sheared = 1, sheared rows: velocity box lo[b][2:] + n[b][2:], and per
+    velocity cell a position row of n[b][0] (n[b][1]) cells from x_start[b, vx] (y_start[b, vy]).
     Threads past offsets[B] have nothing to do (a CUDA graph launches a fixed capacity)."""
 
     lo: wp.array(dtype=wp.vec4i)
@@ -171,6 +173,9 @@ class Sources:
     offsets: wp.array(dtype=int)
     listed: int
     list: wp.array(dtype=int)
+    sheared: int
+    x_start: wp.array2d(dtype=int)
+    y_start: wp.array2d(dtype=int)
 
 
 @wp.func
@@ -193,6 +198,47 @@ def covered(S: Sources, t: int) -> bool:
 
 
 @wp.func
+def row_start(S: Sources, b: int, pos: int, vel_cell: int) -> int:
+    """First cell of vehicle b's region on position axis pos (0: x, 1: y) in velocity cell vel_cell."""
+    if S.sheared != 0:
+        if pos == 0:
+            return S.x_start[b, vel_cell]
+        return S.y_start[b, vel_cell]
+    return S.lo[b][pos]
+
+
+@wp.func
+def region_cell(S: Sources, b: int, t: int):
+    """(ix, iy, ivx, ivy) of the t-th cell of vehicle b's region."""
+    rx, ry, ivx, ivy = box_cell(S.lo[b], S.n[b], t)
+    if S.sheared != 0:
+        return rx + S.x_start[b, ivx], ry + S.y_start[b, ivy], ivx, ivy
+    return rx, ry, ivx, ivy
+
+
+@wp.func
+def in_row(S: Sources, b: int, pos: int, j: int, vel_cell: int) -> bool:
+    """Whether cell j of position axis pos, in velocity cell vel_cell of the paired velocity axis,
+    lies in vehicle b's region (for the pair alone)."""
+    lo = S.lo[b]
+    n = S.n[b]
+    if vel_cell < lo[pos + 2] or vel_cell >= lo[pos + 2] + n[pos + 2]:
+        return False
+    r = j - row_start(S, b, pos, vel_cell)
+    return r >= 0 and r < n[pos]
+
+
+@wp.func
+def region_index(S: Sources, b: int, ix: int, iy: int, ivx: int, ivy: int) -> int:
+    """Position of a cell of vehicle b's region in `region_cell`'s order."""
+    lo = S.lo[b]
+    n = S.n[b]
+    rx = ix - row_start(S, b, 0, ivx)
+    ry = iy - row_start(S, b, 1, ivy)
+    return ((rx * n[1] + ry) * n[2] + ivx - lo[2]) * n[3] + ivy - lo[3]
+
+
+@wp.func
 def source(L: Lattice, S: Sources, t: int):
     """(vehicle, ix, iy, ivx, ivy, flat index) of the t-th state a launch covers."""
     b = batch_member(S.offsets, t)
@@ -200,7 +246,7 @@ def source(L: Lattice, S: Sources, t: int):
         i = S.list[t]
         ix, iy, ivx, ivy = cell(L, i)
         return b, ix, iy, ivx, ivy, i
-    ix, iy, ivx, ivy = box_cell(S.lo[b], S.n[b], t - S.offsets[b])
+    ix, iy, ivx, ivy = region_cell(S, b, t - S.offsets[b])
     return b, ix, iy, ivx, ivy, flat(L, ix, iy, ivx, ivy)
 
 
@@ -478,30 +524,32 @@ def place(p: wp.array(dtype=float), index: wp.array(dtype=int), mass: wp.array(d
 
 
 @wp.kernel
-def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dtype=wp.vec2),
-                     box_lo: wp.array2d(dtype=wp.vec4i), box_n: wp.array2d(dtype=wp.vec4i), half_length: float,
-                     half_width: float, p_step: wp.array2d(dtype=float)):
+def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dtype=wp.vec2), region: Sources,
+                     half_length: float, half_width: float, p_step: wp.array2d(dtype=float)):
     """p_step[b, k] += mass of vehicle b's step k + 1 in velocity cell v on the position cells
     overlapping the ego; one thread per (vehicle, step, velocity cell), no position marginal
-    needed (the real-time path). Only the step's support box (box_lo / box_n[k + 1, b]) is read:
-    the rest of p may hold an earlier call's values."""
+    needed (the real-time path). Only the step's region is read (region: every step's regions,
+    row k * B + b, with x_start / y_start rows alike): the rest of p may hold an earlier call's
+    values."""
     b, k, v = wp.tid()
-    lo = box_lo[k + 1, b]
-    n = box_n[k + 1, b]
+    r = (k + 1) * p.shape[0] + b
     ivx = v / L.n[3]
     ivy = v - ivx * L.n[3]
-    if ivx < lo[2] or ivx >= lo[2] + n[2] or ivy < lo[3] or ivy >= lo[3] + n[3]:
+    x0 = row_start(region, r, 0, ivx)
+    y0 = row_start(region, r, 1, ivy)
+    if not (in_row(region, r, 0, x0, ivx) and in_row(region, r, 1, y0, ivy)):
         return
+    n = region.n[r]
     e = ego[b, k]
     n_vel = L.n[2] * L.n[3]
-    x_first = wp.max(lo[0], int(wp.ceil((e[0] - half_length - L.lo[0]) / L.step[0])))
-    y_first = wp.max(lo[1], int(wp.ceil((e[1] - half_width - L.lo[1]) / L.step[1])))
+    x_first = wp.max(x0, int(wp.ceil((e[0] - half_length - L.lo[0]) / L.step[0])))
+    y_first = wp.max(y0, int(wp.ceil((e[1] - half_width - L.lo[1]) / L.step[1])))
     total = float(0.0)
-    for ix in range(x_first, lo[0] + n[0]):
+    for ix in range(x_first, wp.min(x0 + n[0], L.n[0])):
         if centre(L, 0, ix) - e[0] >= half_length:
             break
         if wp.abs(centre(L, 0, ix) - e[0]) < half_length:
-            for iy in range(y_first, lo[1] + n[1]):
+            for iy in range(y_first, wp.min(y0 + n[1], L.n[1])):
                 if centre(L, 1, iy) - e[1] >= half_width:
                     break
                 if wp.abs(centre(L, 1, iy) - e[1]) < half_width:
