@@ -1,5 +1,7 @@
 """Where the real-time FRS call's time goes (CUDA): per step kernel and batch size, the median call,
-the median graph replay, and the per-kernel device times of calls launched one by one.
+the median graph replay, and the per-kernel device times of calls launched one by one; and the
+launch floor: the replay of a graph of the factored call's shape (its two copies, three memsets and
+7 + 2 K kernel launches) whose kernels do nothing.
 
     python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50]
 """
@@ -14,6 +16,33 @@ from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.realtime import KERNELS, RealtimeFRS
+
+import warp as wp
+
+
+@wp.kernel
+def nothing(a: wp.array(dtype=float)):
+    pass
+
+
+def launch_floor(engine: Engine, realtime: RealtimeFRS, repeat: int) -> float:
+    """Median replay (ms) of a graph shaped like the factored call, of empty kernels."""
+    wp, dev = engine.wp, engine.device
+    scratch = wp.zeros(3, dtype=wp.float32, device=dev)
+
+    def shape():
+        realtime._in.upload()
+        for _ in range(3):
+            scratch.zero_()
+        for _ in range(7 + 2 * realtime.steps):
+            wp.launch(nothing, dim=1, inputs=[scratch], device=dev)
+        wp.copy(realtime._summary_host, realtime.summary)
+
+    shape()
+    with wp.ScopedCapture(device=dev) as capture:
+        shape()
+    return statistics.median(timed(lambda: wp.capture_launch(capture.graph), repeat,
+                                   lambda: wp.synchronize_device(dev)))
 
 
 def main() -> None:
@@ -43,7 +72,10 @@ def main() -> None:
                 realtime._launch()
             sync()
             wp.timing_print(wp.timing_end())
-    print(f"\n{wp.get_device(device).name}: vehicles, kernel, median call (ms), median graph replay (ms)")
+    if device.startswith("cuda"):
+        floor = launch_floor(engine, realtime, args.repeat)
+        print(f"\n{wp.get_device(device).name}: launch floor (empty kernels, same graph shape) {floor:.3f} ms")
+    print("vehicles, kernel, median call (ms), median graph replay (ms)")
     for count, kernel, call_ms, replay_ms in rows:
         print(f"{count:>4} {kernel:>10} {call_ms:>9.3f} {replay_ms:>9.3f}")
 

@@ -195,6 +195,7 @@ def run_bench(args) -> int:
             "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync))}
         print(f"  realtime, {kernel}: {results['realtime'][kernel]['frs_ms']:.3f} ms for {steps} steps + collision",
               flush=True)
+    results["realtime"]["region_states"] = realtime.region_sizes()[0].tolist()
     fleet = RealtimeFRS(engine, steps, batch=args.vehicles)
     speeds = np.linspace(22.0, 36.0, args.vehicles)  # m/s: a spread of initial cells, hence boxes
     states = [(0.0, 0.0, grid.vx.lo + grid.vx.step * round((v - grid.vx.lo) / grid.vx.step), 0.1) for v in speeds]
@@ -308,7 +309,9 @@ def print_table(r: dict) -> None:
         print(f"{kernel:<12}{cells} {row['dense_step_ms']:>11.3f} {row['frs_ms']:>15.3f}")
     print(f"support (states with mass) after each step: {r['scatter']['support']}")
     print(f"launch box (states) at each step: {r['scatter']['box_states']}")
-    for kernel, row in r["realtime"].items():
+    print(f"real-time launch regions (sheared rows, states) at each step: {r['realtime']['region_states']}")
+    for kernel in KERNELS:
+        row = r["realtime"][kernel]
         print(f"realtime path, {kernel} kernel (preallocated, CUDA graph on GPUs): {row['frs_ms']:.3f} ms for "
               f"{steps} steps + collision, of which {row['replay_ms']:.3f} ms replaying the device work and copies")
     b = r["batch"]
@@ -316,7 +319,7 @@ def print_table(r: dict) -> None:
           f"collision each, {b['replay_ms']:.3f} ms of it replaying the device work and copies")
     print(f"markov baseline (joint state x input chain, scatter): {r['markov']['frs_ms']:.3f} ms for "
           f"{steps} steps + collision")
-    best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]] + [row["frs_ms"] for row in r["realtime"].values()])
+    best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]] + [r["realtime"][kernel]["frs_ms"] for kernel in KERNELS])
     lit = r["literal"]
     ours = r["scatter"][f"step{steps}_ms"]
     print(f"peer paper-literal (box integral in every transfer thread), step {steps} over the {lit['cells']}: "

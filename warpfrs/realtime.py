@@ -162,6 +162,10 @@ class RealtimeFRS:
             totals.append(offsets[:, -1])
         return np.concatenate(totals).astype(np.int64)
 
+    def region_sizes(self) -> np.ndarray:
+        """States in each staged vehicle's launch region at steps 0..K, (batch, K + 1)."""
+        return np.prod(self._in.host["box_n"], axis=2).T
+
     def _exact(self, b: int, state, plan) -> np.ndarray:
         """Vehicle b's P_k recomputed with the engine's exact (box-probability-aware) boxes."""
         e, K = self.engine, self.steps

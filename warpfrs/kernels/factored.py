@@ -20,7 +20,7 @@ moves by the same whole number of cells plus one fraction for every cell of its 
 import warp as wp
 
 from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, centre, covered, first_source,
-                                      flat, in_row, region_cell, region_index, snapped, sped)
+                                      flat, in_row, region_cell, row_start, snapped, sped)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -103,7 +103,7 @@ def unforeseen(L: Lattice, z: wp.array2d(dtype=float), box_lo: wp.array2d(dtype=
 def lateral(L: Lattice, p: wp.array3d(dtype=float), table: wp.array2d(dtype=wp.int32), q: wp.array3d(dtype=float),
             z: wp.array3d(dtype=float), k: int, src: Sources, mid: Sources, vy_index: wp.array2d(dtype=wp.vec2i),
             vy_weight: wp.array2d(dtype=wp.vec2), h: wp.array2d(dtype=float)):
-    """h[a, t] for the t-th cell (x, y', vx, vy') of the mid boxes and every ax row a: the mass
+    """h[a, t] for the t-th cell (x, y', vx, vy') of the mid regions and every ax row a: the mass
     that the inputs (a, any ay) move laterally from vehicle b's step k (p (B, K + 1, N), q (B, K,
     n_u), z (B, K, velocity cells), admissibility table[u, v]) onto (y', vy').
 
@@ -114,6 +114,8 @@ def lateral(L: Lattice, p: wp.array3d(dtype=float), table: wp.array2d(dtype=wp.i
         return
     b = batch_member(mid.offsets, t)
     ix, iy, ivx, ivy = region_cell(mid, b, t - mid.offsets[b])
+    lo = src.lo[b]  # the source region's bounds, read once (x and vx hold by construction)
+    n = src.n[b]
     rows = vec_ax()
     for ib in range(L.n_a[1]):
         ay = L.a_lo[1] + L.a_step[1] * float(ib)
@@ -121,22 +123,24 @@ def lateral(L: Lattice, p: wp.array3d(dtype=float), table: wp.array2d(dtype=wp.i
         weights = vy_weight[ib, ivy]
         for slot in range(2):
             sb = sources[slot]
-            mass = float(0.0)
-            if weights[slot] > 0.0:
+            if weights[slot] > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]:
                 off, w0, w1 = landing(L, 1, centre(L, 3, sb), ay)
                 sy = iy - off
-                if w0 > 0.0 and in_row(src, b, 1, sy, sb):
+                ry = sy - row_start(src, b, 1, sb)
+                mass = float(0.0)
+                if w0 > 0.0 and ry >= 0 and ry < n[1]:
                     mass += p[b, k, flat(L, ix, sy, ivx, sb)] * w0
-                if w1 > 0.0 and in_row(src, b, 1, sy - 1, sb):
+                if w1 > 0.0 and ry >= 1 and ry <= n[1]:
                     mass += p[b, k, flat(L, ix, sy - 1, ivx, sb)] * w1
-            v = ivx * L.n[3] + sb
-            if mass > 0.0 and z[b, k, v] > 0.0:
-                scale = mass * weights[slot] / z[b, k, v]
-                for a in range(MAX_AX):
-                    if a < L.n_a[0]:
-                        u = a * L.n_a[1] + ib
-                        if table[u, v] != 0:
-                            rows[a] += q[b, k, u] * scale
+                v = ivx * L.n[3] + sb
+                zv = z[b, k, v]
+                if mass > 0.0 and zv > 0.0:
+                    scale = mass * weights[slot] / zv
+                    for a in range(MAX_AX):
+                        if a < L.n_a[0]:
+                            u = a * L.n_a[1] + ib
+                            if table[u, v] != 0:
+                                rows[a] += q[b, k, u] * scale
     for a in range(MAX_AX):
         if a < L.n_a[0]:
             h[a, t] = rows[a]
@@ -147,7 +151,7 @@ def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=flo
                  mid: Sources, dst: Sources, vx_index: wp.array2d(dtype=wp.vec2i),
                  vx_weight: wp.array2d(dtype=wp.vec2), h: wp.array2d(dtype=float),
                  stuck: wp.array3d(dtype=wp.float64)):
-    """p[b, k + 1] over vehicle b's target box: the mass h moves longitudinally onto each cell,
+    """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each cell,
     plus the cell's own mass where it cannot move (z[b, k, cell's velocity] = 0; tallied in
     stuck[b, k + 1, bucket])."""
     t = wp.tid()
@@ -162,6 +166,9 @@ def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=flo
         if total > 0.0:
             wp.atomic_add(stuck, b, k + 1, t % stuck.shape[2], wp.float64(total))
     base = mid.offsets[b]
+    lo = mid.lo[b]  # the mid region's bounds, read once (y and vy hold by construction)
+    n = mid.n[b]
+    ry = iy - row_start(mid, b, 1, ivy)
     for a in range(L.n_a[0]):
         ax = L.a_lo[0] + L.a_step[0] * float(a)
         sources = vx_index[a, ivx]
@@ -169,11 +176,12 @@ def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=flo
         for slot in range(2):
             sa = sources[slot]
             wa = weights[slot]
-            if wa > 0.0:
+            if wa > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]:
                 off, w0, w1 = landing(L, 0, centre(L, 2, sa), ax)
-                sx = ix - off
-                if w0 > 0.0 and in_row(mid, b, 0, sx, sa):
-                    total += h[a, base + region_index(mid, b, sx, iy, sa, ivy)] * wa * w0
-                if w1 > 0.0 and in_row(mid, b, 0, sx - 1, sa):
-                    total += h[a, base + region_index(mid, b, sx - 1, iy, sa, ivy)] * wa * w1
+                rx = ix - off - row_start(mid, b, 0, sa)
+                cell = base + ((rx * n[1] + ry) * n[2] + sa - lo[2]) * n[3] + ivy - lo[3]  # h column of (rx, ...)
+                if w0 > 0.0 and rx >= 0 and rx < n[0]:
+                    total += h[a, cell] * wa * w0
+                if w1 > 0.0 and rx >= 1 and rx <= n[0]:
+                    total += h[a, cell - n[1] * n[2] * n[3]] * wa * w1
     p[b, k + 1, j] = total

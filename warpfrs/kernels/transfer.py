@@ -229,16 +229,6 @@ def in_row(S: Sources, b: int, pos: int, j: int, vel_cell: int) -> bool:
 
 
 @wp.func
-def region_index(S: Sources, b: int, ix: int, iy: int, ivx: int, ivy: int) -> int:
-    """Position of a cell of vehicle b's region in `region_cell`'s order."""
-    lo = S.lo[b]
-    n = S.n[b]
-    rx = ix - row_start(S, b, 0, ivx)
-    ry = iy - row_start(S, b, 1, ivy)
-    return ((rx * n[1] + ry) * n[2] + ivx - lo[2]) * n[3] + ivy - lo[3]
-
-
-@wp.func
 def source(L: Lattice, S: Sources, t: int):
     """(vehicle, ix, iy, ivx, ivy, flat index) of the t-th state a launch covers."""
     b = batch_member(S.offsets, t)
