@@ -4,6 +4,7 @@ import pytest
 
 import random_cases
 import reference
+from warpfrs import support
 from warpfrs.constraints import Constraints
 from warpfrs.engine import Engine, Vehicle
 from warpfrs.grid import Axis, Grid, Inputs
@@ -147,3 +148,26 @@ def test_support_boxes_lose_nothing(device, mapping):
         p, outside, _ = engine.run(q, p0, kernel)
         np.testing.assert_allclose(p.numpy(), p_ref, atol=2e-6)
         np.testing.assert_allclose(outside, outside_ref, atol=2e-6)
+
+
+@pytest.mark.parametrize("case", range(8))
+def test_sheared_regions_hold_the_support(case):
+    """Every cell the float64 reference gives mass lies in its step's sheared region, which is no
+    larger than the box (random grids and known states, both mappings)."""
+    rng = np.random.default_rng(5000 + case)
+    problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping=["split", "nearest"][case % 2], initial="state")
+    grid = problem.grid
+    p0 = p_ref[0].reshape(grid.shape)
+    first = tuple(b[None] for b in support.initial_box(p0))
+    steps = len(p_ref) - 1
+    z = reference.admissible_mass(grid, problem.inputs, problem.constraints, problem.dt, np.ones(problem.inputs.shape))
+    stuck = [z.reshape(grid.shape)[0, 0] <= 0] * steps  # cells without an admissible input
+    regions = support.sheared(grid, problem.inputs, problem.dt, first, stuck)
+    boxes = support.boxes(grid, problem.inputs, problem.dt, first, stuck)
+    for k, (lo, n, x_start, y_start, _) in enumerate(regions):
+        ix, iy, ivx, ivy = np.nonzero(p_ref[k].reshape(grid.shape) > 0)
+        lo, n, x_start, y_start = lo[0], n[0], x_start[0], y_start[0]
+        assert np.all((ivx >= lo[2]) & (ivx < lo[2] + n[2]) & (ivy >= lo[3]) & (ivy < lo[3] + n[3])), k
+        assert np.all((ix >= x_start[ivx]) & (ix < x_start[ivx] + n[0])), k
+        assert np.all((iy >= y_start[ivy]) & (iy < y_start[ivy] + n[1])), k
+        assert np.prod(n) <= support.box_size((boxes[k][0][0], boxes[k][1][0])), k

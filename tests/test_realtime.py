@@ -119,18 +119,20 @@ def test_start_below_the_lowest_velocity_cell(device):
 
 
 @pytest.mark.parametrize("case", range(12))
-def test_factored_kernel_matches_reference(device, case):
-    """The factored step (two gathers) against the float64 reference on random grids, where
-    velocities land between cells, both mappings, constraints on and off."""
+def test_every_form_matches_reference(device, case):
+    """Each real-time form (the factored step's two gathers, the scatter over sheared regions and
+    over the states with mass) against the float64 reference on random grids, where velocities
+    land between cells, both mappings, constraints on and off."""
     rng = np.random.default_rng(3000 + case)
     problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping=["split", "nearest"][case % 2],
                                                   constrained=case % 4 < 2, initial="state")
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, device)
     steps, modes = problem.model.weights.shape
-    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored")
-    got = realtime(problem.model, problem.initial.state, problem.ego_positions)
-    p = realtime.p.numpy()[0]
-    np.testing.assert_allclose(p, p_ref, atol=2e-6)
-    assert np.linalg.norm(p[1:] - p_ref[1:]) < 1e-5 * np.linalg.norm(p_ref[1:])
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
-    np.testing.assert_allclose(got, pk_ref, atol=2e-6)
+    for kernel, boxes in FORMS:
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel=kernel, boxes=boxes)
+        got = realtime(problem.model, problem.initial.state, problem.ego_positions)
+        p = realtime.p.numpy()[0]  # a first call: p holds nothing outside this call's regions
+        np.testing.assert_allclose(p, p_ref, atol=2e-6)
+        assert np.linalg.norm(p[1:] - p_ref[1:]) < 1e-5 * np.linalg.norm(p_ref[1:])
+        np.testing.assert_allclose(got, pk_ref, atol=2e-6)

@@ -1,21 +1,22 @@
 """Repeated FRS + collision for one or many vehicles at a time, as a safety loop runs it.
 
 `RealtimeFRS` allocates every buffer once for a batch of B vehicles. A call stages their
-mixtures, initial cells, ego plans and support boxes in one packed copy, runs the box
+mixtures, initial cells, ego plans and launch regions in one packed copy, runs the box
 probabilities, K steps and the collision sums of all B in one launch each, and reads back only
-P_k. Each vehicle's boxes are data (per-vehicle boxes and prefix sums of their sizes), so on CUDA
-the whole call, copies included, is one CUDA graph, recaptured only when the boxes outgrow the
-launch sizes it was captured with.
+P_k. A step launches over each vehicle's sheared region (`support.sheared`: a velocity box with a
+position row per velocity cell), which is data (per-vehicle bounds, row starts and prefix sums of
+the sizes), so on CUDA the whole call, copies included, is one CUDA graph, recaptured only when
+the regions outgrow the launch sizes it was captured with.
 
 Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default)
 and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the states
 with mass).
 
-The boxes are planned without the step's box probabilities, assuming that only velocity cells
+The regions are planned without the step's box probabilities, assuming that only velocity cells
 with no admissible input at all can be stuck; they then depend on a vehicle's initial cells
-alone and are cached per initial box. If a call finds a cell that cannot move in a step whose box
-did not allow for it (all its admissible inputs had q = 0), that vehicle is recomputed with the
-engine's exact boxes, so the answer never depends on the shortcut.
+alone and are cached per initial box. If a call finds a cell that cannot move in a step whose
+region did not allow for it (all its admissible inputs had q = 0), that vehicle is recomputed
+with the engine's exact boxes, so the answer never depends on the shortcut.
 """
 import numpy as np
 
@@ -27,7 +28,7 @@ from warpfrs.models import PredictedModel, launch_box_probabilities
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter")
-CACHED_PLANS = 1 << 16  # initial boxes whose step boxes are kept
+CACHED_PLANS = 1 << 16  # initial boxes whose steps' regions are kept
 
 
 class RealtimeFRS:
@@ -36,7 +37,7 @@ class RealtimeFRS:
     def __init__(self, engine: Engine, steps: int, modes: int = 3, batch: int = 1, vehicle: Vehicle = None,
                  ego: Vehicle = None, kernel: str = None, boxes: bool = None):
         """kernel: "factored" (default) or "scatter".
-        boxes: let the scatter kernel walk the support boxes (its CUDA launch, the default there)
+        boxes: let the scatter kernel walk the launch regions (its CUDA launch, the default there)
         rather than the states with mass; the tests use it to run that launch on the CPU."""
         on_cpu = engine.device == "cpu"
         self.kernel = kernel or "factored"

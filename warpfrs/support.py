@@ -7,7 +7,8 @@ floor(f) and floor(f) + 1 (split) or floor(f + 1/2) (nearest), so the bounds are
 and floor(hi + shift) + 1, widened by SLACK index units for float32 rounding and the snap. Mass
 that cannot move stays where it is, so when any velocity cell of the box may be stuck the new box
 also covers the old one. A box is (lo, hi): inclusive index bounds per axis (x, y, vx, vy), int
-arrays of 4, or (B, 4) for B vehicles at once (the real-time batch).
+arrays of 4, or (B, 4) for B vehicles at once. The real-time path launches over tighter `sheared`
+regions: the same bounds kept per velocity cell, since fast cells move further.
 """
 import numpy as np
 
@@ -109,27 +110,32 @@ def sheared(grid: Grid, inputs: Inputs, dt: float, first: tuple, stuck_cells: li
 
 def _advance_rows(grid: Grid, inputs: Inputs, dt: float, pos: int, vel: int, rows_lo, rows_hi, stick):
     """Row bounds after one move of dt: source row j under acceleration a lands on velocity rows
-    floor(j + a dt / step) and the next (clamped to the axis), its positions shifted by the
-    displacement (2 v_j + a dt) dt / 2 as in `next_box`; stuck mass stays (where stick)."""
+    j + floor(a dt / step) and the next (either side of a rounding, clamped to the axis), its
+    positions shifted by the displacement (2 v_j + a dt) dt / 2 as in `next_box`; stuck mass stays
+    (where stick). The shift of the rows does not depend on j, so each (a, shift) is one slice of
+    a target array padded by the largest shift; the padding folds onto the edge rows."""
     p_axis, v_axis = grid.axes[pos], grid.axes[vel]
     acc = (inputs.ax if pos == 0 else inputs.ay).centres
     n_vel = v_axis.n
-    j = np.arange(n_vel)
-    new_lo = np.full(rows_lo.shape, EMPTY)
-    new_hi = np.full(rows_hi.shape, -EMPTY)
-    live = rows_lo <= rows_hi
-    for a in acc:
-        d = (2 * v_axis.centres + a * dt) * dt / 2 / p_axis.step
-        src_lo = np.where(live, rows_lo + np.floor(d - SLACK).astype(int), EMPTY)
-        src_hi = np.where(live, rows_hi + np.floor(d + SLACK).astype(int) + 1, -EMPTY)
-        f = j + a * dt / v_axis.step
-        t_min, t_max = np.floor(f - SLACK).astype(int), np.floor(f + SLACK).astype(int) + 1
-        for offset in range(3):  # floor(f) and floor(f) + 1, either side of a rounding
-            t = t_min + offset
-            keep = t <= t_max
-            t = np.clip(t[keep], 0, n_vel - 1)
-            np.minimum.at(new_lo, (slice(None), t), src_lo[:, keep])
-            np.maximum.at(new_hi, (slice(None), t), src_hi[:, keep])
+    d = (2 * v_axis.centres[None, :] + acc[:, None] * dt) * dt / 2 / p_axis.step       # (n_a, n_vel) cells
+    live = (rows_lo <= rows_hi)[None]
+    src_lo = np.where(live, rows_lo[None] + np.floor(d - SLACK).astype(int)[:, None], EMPTY)      # (n_a, B, n_vel)
+    src_hi = np.where(live, rows_hi[None] + np.floor(d + SLACK).astype(int)[:, None] + 1, -EMPTY)
+    shift = acc * dt / v_axis.step
+    first, last = np.floor(shift - SLACK).astype(int), np.floor(shift + SLACK).astype(int) + 1
+    pad = int(max(np.abs(first).max(), np.abs(last).max()))
+    ext_lo = np.full(rows_lo.shape[:1] + (n_vel + 2 * pad,), EMPTY)
+    ext_hi = np.full(rows_hi.shape[:1] + (n_vel + 2 * pad,), -EMPTY)
+    for a in range(len(acc)):
+        for s in range(first[a], last[a] + 1):
+            window = slice(pad + s, pad + s + n_vel)
+            ext_lo[:, window] = np.minimum(ext_lo[:, window], src_lo[a])
+            ext_hi[:, window] = np.maximum(ext_hi[:, window], src_hi[a])
+    new_lo, new_hi = ext_lo[:, pad:pad + n_vel].copy(), ext_hi[:, pad:pad + n_vel].copy()
+    new_lo[:, 0] = ext_lo[:, :pad + 1].min(axis=1)  # velocities beyond the axis clamp to its edge rows
+    new_hi[:, 0] = ext_hi[:, :pad + 1].max(axis=1)
+    new_lo[:, -1] = ext_lo[:, pad + n_vel - 1:].min(axis=1)
+    new_hi[:, -1] = ext_hi[:, pad + n_vel - 1:].max(axis=1)
     stick = np.asarray(stick)[:, None]
     new_lo = np.where(stick, np.minimum(new_lo, rows_lo), new_lo)
     new_hi = np.where(stick, np.maximum(new_hi, rows_hi), new_hi)
