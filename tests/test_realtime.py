@@ -14,14 +14,20 @@ from warpfrs.models import PredictedModel
 from warpfrs.propagate import propagate
 from warpfrs.realtime import RealtimeFRS
 
-# (kernel, boxes): the scatter kernel over the states with mass and over support boxes (its CUDA
-# launch), and the factored kernel (always over boxes)
-FORMS = [("scatter", False), ("scatter", True), ("factored", None)]
+# (kernel, boxes): the scatter kernel over the states with mass and over support regions (its CUDA
+# launch), the factored kernel (always over regions), and the CPU's per-move choice between them
+FORMS = [("scatter", False), ("scatter", True), ("factored", None), ("auto", None)]
+
+
+def forms(device):
+    return [(kernel, boxes) for kernel, boxes in FORMS if kernel != "auto" or device == "cpu"]
 
 
 @pytest.mark.parametrize("kernel, boxes", FORMS)
 def test_matches_propagate_over_repeated_calls(device, kernel, boxes):
     """Each form over calls that reuse and outgrow the launch sizes."""
+    if (kernel, boxes) not in forms(device):
+        pytest.skip("the per-move choice runs on the CPU only")
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     realtime = RealtimeFRS(engine, steps=4, kernel=kernel, boxes=boxes)
@@ -40,6 +46,8 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, kernel, boxes):
     """All admissible inputs of the start cell have q = 0 (the mixture sits far above the top box
     and the top box would leave the vx axis), so its mass stays: the shortcut's boxes, which move
     forward, would lose it; the call must notice and give the exact answer."""
+    if (kernel, boxes) not in forms(device):
+        pytest.skip("the per-move choice runs on the CPU only")
     grid = Grid(Axis(0, 30, 1, "x"), Axis(-1, 1, 1, "y"), Axis(4, 6, 1, "vx"), Axis(-0.2, 0.2, 0.2, "vy"))
     inputs = Inputs(Axis(-1, 1, 1, "ax"), Axis(-0.5, 0.5, 0.5, "ay"))
     engine = Engine(grid, inputs, Constraints.none(), 0.6, "nearest", device)
@@ -55,6 +63,8 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, kernel, boxes):
 
 @pytest.mark.parametrize("kernel, boxes", FORMS)
 def test_batch_matches_one_vehicle_at_a_time(device, kernel, boxes):
+    if (kernel, boxes) not in forms(device):
+        pytest.skip("the per-move choice runs on the CPU only")
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     rng = np.random.default_rng(12)
@@ -113,7 +123,7 @@ def test_start_below_the_lowest_velocity_cell(device):
     plan = np.array([[8.0, 0.5], [16.0, 0.5], [24.0, 0.5]])
     expected = propagate(model, Initial(state=state), plan, engine=engine).collision_step
     assert expected.max() > 0.05
-    for kernel, boxes in FORMS:
+    for kernel, boxes in forms(device):
         got = RealtimeFRS(engine, steps=3, kernel=kernel, boxes=boxes)(model, state, plan)
         np.testing.assert_allclose(got, expected, atol=2e-6)
 
@@ -129,10 +139,26 @@ def test_every_form_matches_reference(device, case):
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, device)
     steps, modes = problem.model.weights.shape
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
-    for kernel, boxes in FORMS:
+    for kernel, boxes in forms(device):
         realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel=kernel, boxes=boxes)
         got = realtime(problem.model, problem.initial.state, problem.ego_positions)
         p = realtime.p.numpy()[0]  # a first call: p holds nothing outside this call's regions
         np.testing.assert_allclose(p, p_ref, atol=2e-6)
         assert np.linalg.norm(p[1:] - p_ref[1:]) < 1e-5 * np.linalg.norm(p_ref[1:])
         np.testing.assert_allclose(got, pk_ref, atol=2e-6)
+
+
+def test_moves_may_alternate_between_kernels():
+    """The CPU's per-move choice may switch kernels from one move to the next: any pattern of
+    factored and scatter moves gives the float64 reference."""
+    rng = np.random.default_rng(6000)
+    problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping="split", initial="state")
+    while len(p_ref) < 4:
+        problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping="split", initial="state")
+    engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
+    steps, modes = problem.model.weights.shape
+    for pattern in ((True, False, True), (False, True, False)):
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="auto")
+        realtime._factored_now = lambda k: pattern[k]
+        realtime(problem.model, problem.initial.state, problem.ego_positions)
+        np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)

@@ -8,9 +8,11 @@ position row per velocity cell), which is data (per-vehicle bounds, row starts a
 the sizes), so on CUDA the whole call, copies included, is one CUDA graph, recaptured only when
 the regions outgrow the launch sizes it was captured with.
 
-Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default)
-and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the states
-with mass).
+Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default on
+CUDA) and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the
+states with mass). On the CPU the default, `auto`, picks per move: a narrow mixture (the shipped
+predictor's are) keeps the support far inside the region, where the scatter over the states with
+mass is cheaper; a wide one fills it, where the factored step is.
 
 The regions are planned without the step's box probabilities, assuming that only velocity cells
 with no admissible input at all can be stuck; they then depend on a vehicle's initial cells
@@ -27,7 +29,8 @@ from warpfrs.initial import Initial, point_cells
 from warpfrs.models import PredictedModel, launch_box_probabilities
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
-KERNELS = ("factored", "scatter")
+KERNELS = ("factored", "scatter", "auto")
+AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / per region cell (see `_factored_now`)
 CACHED_PLANS = 1 << 16  # initial boxes whose steps' regions are kept
 
 
@@ -36,13 +39,16 @@ class RealtimeFRS:
 
     def __init__(self, engine: Engine, steps: int, modes: int = 3, batch: int = 1, vehicle: Vehicle = None,
                  ego: Vehicle = None, kernel: str = None, boxes: bool = None):
-        """kernel: "factored" (default) or "scatter".
+        """kernel: "factored" (the default on CUDA), "scatter", or "auto" (the default on the CPU:
+        per move, the scatter over the states with mass when they are few, else factored).
         boxes: let the scatter kernel walk the launch regions (its CUDA launch, the default there)
         rather than the states with mass; the tests use it to run that launch on the CPU."""
         on_cpu = engine.device == "cpu"
-        self.kernel = kernel or "factored"
+        self.kernel = kernel or ("auto" if on_cpu else "factored")
         if self.kernel not in KERNELS:
             raise InputError(f"kernel: unknown real-time kernel {self.kernel!r}; expected one of {', '.join(KERNELS)}")
+        if self.kernel == "auto" and not on_cpu:
+            raise InputError("kernel: 'auto' chooses each step on the host, so it runs on the CPU only")
         self.engine, self.steps, self.modes, self.batch = engine, steps, modes, batch
         self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
@@ -69,9 +75,9 @@ class RealtimeFRS:
         # read back in one copy: P_k, the stuck mass of each step, unforeseen stuck cells per step
         self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
-        if self.kernel == "factored":
+        if self.kernel != "scatter":
             self._tables = self._velocity_sources()
-        else:
+        if self.kernel != "factored":
             self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
         self._stuck_cells = [~engine.admissible_table().any(axis=2)] * K
         self._plans = {}  # initial box (8 ints as bytes) -> its steps' regions (see `_plan`)
@@ -185,7 +191,7 @@ class RealtimeFRS:
     def _resize(self, capacity: np.ndarray) -> None:
         """Size the launches (and the factored intermediate) for `capacity` threads; recapture."""
         self._capacity = capacity
-        if self.kernel == "factored":
+        if self.kernel != "scatter":
             self._h = self.wp.zeros((self.engine.inputs.ax.n, int(capacity[self.steps + 1:].max())),
                                     dtype=self.wp.float32, device=self.engine.device)
         self._graph = None
@@ -246,7 +252,7 @@ class RealtimeFRS:
         B, K, n_u = self.batch, self.steps, e.inputs.size
         v = self._in.views
         self._in.upload()
-        zeroed = (self.stuck, self.p_step, self.summary) + ((self.p, self.outside) if self.kernel == "scatter" else ())
+        zeroed = (self.stuck, self.p_step, self.summary) + ((self.p, self.outside) if self.kernel != "factored" else ())
         for arr in zeroed:
             arr.zero_()
         wp.launch(T.place, dim=B * MAX_CELLS, device=dev,
@@ -255,38 +261,51 @@ class RealtimeFRS:
         e.normalisers(self.q, self.z)
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
-        if self.kernel == "factored":
-            self._factored_steps(q, z)
-        else:
-            self._scatter_steps(q, z)
+        for k in range(K):
+            if self._factored_now(k):
+                self._factored_step(k, q, z)
+            else:
+                self._scatter_step(k, q, z)
+        if self.kernel != "scatter":
+            self._unforeseen()
         wp.launch(T.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
                   inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.p_step])
         wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.p_step, self.stuck, self.summary], device=dev)
         wp.copy(self._summary_host, self.summary)
 
-    def _factored_steps(self, q, z) -> None:
+    def _factored_now(self, k: int) -> bool:
+        """Whether move k runs the factored step. "auto" (the CPU) compares the two costs measured
+        on the CPU: the scatter ~4.9 us per state with mass, the factored step ~0.17 us per cell
+        of its mid and target regions; a narrow mixture keeps the support far inside the region."""
+        if self.kernel != "auto":
+            return self.kernel == "factored"
+        live = np.count_nonzero(self.p.numpy()[:, k])
+        cells = int(self._in.host["mid_offsets"][k, -1] + self._in.host["offsets"][k + 1, -1])
+        return live * AUTO_SCATTER_US >= cells * AUTO_FACTORED_US
+
+    def _unforeseen(self) -> None:
         from warpfrs.kernels import factored
 
-        e, wp, dev = self.engine, self.wp, self.engine.device
-        K, L = self.steps, e.lattice
-        v = self._in.views
-        table = e.admissible_device()
-        wp.launch(factored.unforeseen, dim=self.z.shape, device=dev,
-                  inputs=[L, self.z, v["box_lo"], v["box_n"], v["foreseen"], K, self.summary])
-        vx_index, vx_weight, vy_index, vy_weight = self._tables
-        for k in range(K):
-            src, dst, mid = self._sources(k), self._sources(k + 1), self._sources(k, mid=True)
-            wp.launch(factored.lateral, dim=int(self._capacity[K + 1 + k]), device=dev,
-                      inputs=[L, self.p, table, q, z, k, src, mid, vy_index, vy_weight, self._h])
-            wp.launch(factored.longitudinal, dim=int(self._capacity[k + 1]), device=dev,
-                      inputs=[L, self.p, z, k, src, mid, dst, vx_index, vx_weight, self._h, self.stuck])
+        self.wp.launch(factored.unforeseen, dim=self.z.shape, device=self.engine.device,
+                       inputs=[self.engine.lattice, self.p, self.z, self._all_regions(), self._in.views["foreseen"],
+                               self.steps, self.summary])
 
-    def _scatter_steps(self, q, z) -> None:
+    def _factored_step(self, k: int, q, z) -> None:
+        from warpfrs.kernels import factored
+
+        e, wp, dev, L = self.engine, self.wp, self.engine.device, self.engine.lattice
+        vx_index, vx_weight, vy_index, vy_weight = self._tables
+        src, dst, mid = self._sources(k), self._sources(k + 1), self._sources(k, mid=True)
+        wp.launch(factored.lateral, dim=int(self._capacity[self.steps + 1 + k]), device=dev,
+                  inputs=[L, self.p, e.admissible_device(), q, z, k, src, mid, vy_index, vy_weight, self._h])
+        wp.launch(factored.longitudinal, dim=int(self._capacity[k + 1]), device=dev,
+                  inputs=[L, self.p, z, k, src, mid, dst, vx_index, vx_weight, self._h, self.stuck])
+
+    def _scatter_step(self, k: int, q, z) -> None:
         e, wp = self.engine, self.wp
-        for k in range(self.steps):
-            if not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
-                e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
-                continue
+        if not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
+            e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
+        else:
             wp.launch(e.transfer.scatter, dim=(int(self._capacity[k]), e.inputs.size), device=e.device,
                       inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k)])
 

@@ -76,27 +76,32 @@ def landing(L: Lattice, axis: int, v: float, a: float):
     return int(wp.floor(d + 0.5)), 1.0, 0.0
 
 
-@wp.func
-def inside(lo: wp.vec4i, n: wp.vec4i, axis: int, j: int) -> bool:
-    return j >= lo[axis] and j < lo[axis] + n[axis]
-
-
 @wp.kernel
-def unforeseen(L: Lattice, z: wp.array2d(dtype=float), box_lo: wp.array2d(dtype=wp.vec4i),
-               box_n: wp.array2d(dtype=wp.vec4i), foreseen: wp.array(dtype=int), steps: int,
-               summary: wp.array2d(dtype=wp.float64)):
-    """summary[b, 2 K + k] += 1 for each velocity cell v of vehicle b's step-k box that cannot move
-    (z[r, v] = 0, r = b * K + k) although the box was planned without stuck cells (foreseen[r] =
-    0): the mass there would stay outside the next box, so the caller must recompute that vehicle
-    exactly."""
+def unforeseen(L: Lattice, p: wp.array3d(dtype=float), z: wp.array2d(dtype=float), region: Sources,
+               foreseen: wp.array(dtype=int), steps: int, summary: wp.array2d(dtype=wp.float64)):
+    """summary[b, 2 K + k] += 1 where vehicle b holds mass at step k in a velocity cell v that
+    cannot move (z[r, v] = 0, r = b * K + k) although its region was planned without stuck cells
+    (foreseen[r] = 0): the factored step would not keep that mass (it stays outside the next
+    region), so the caller must recompute that vehicle exactly. Run after the steps; region: every
+    step's regions, row k * B + b."""
     r, v = wp.tid()
-    if z[r, v] <= 0.0 and foreseen[r] == 0:
-        b = r / steps
-        k = r - b * steps
-        lo = box_lo[k, b]
-        n = box_n[k, b]
-        if inside(lo, n, 2, v / L.n[3]) and inside(lo, n, 3, v % L.n[3]):
-            wp.atomic_add(summary, b, 2 * steps + k, wp.float64(1.0))
+    if z[r, v] > 0.0 or foreseen[r] != 0:
+        return
+    b = r / steps
+    k = r - b * steps
+    row = k * p.shape[0] + b
+    ivx = v / L.n[3]
+    ivy = v - ivx * L.n[3]
+    x0 = row_start(region, row, 0, ivx)
+    y0 = row_start(region, row, 1, ivy)
+    if not (in_row(region, row, 0, x0, ivx) and in_row(region, row, 1, y0, ivy)):
+        return
+    n = region.n[row]
+    for ix in range(x0, wp.min(x0 + n[0], L.n[0])):
+        for iy in range(y0, wp.min(y0 + n[1], L.n[1])):
+            if p[b, k, flat(L, ix, iy, ivx, ivy)] > 0.0:
+                wp.atomic_add(summary, b, 2 * steps + k, wp.float64(1.0))
+                return
 
 
 @wp.kernel
