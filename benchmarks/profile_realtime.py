@@ -15,7 +15,7 @@ from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
-from warpfrs.realtime import KERNELS, RealtimeFRS
+from warpfrs.realtime import RealtimeFRS, kernels
 
 import warp as wp
 
@@ -60,7 +60,7 @@ def main() -> None:
     for count in args.vehicles:
         speeds = np.linspace(22.0, 36.0, count) if count > 1 else [INITIAL_STATE[2]]
         states = [(0.0, 0.0, 20.0 + 0.4 * round((v - 20.0) / 0.4), 0.1) for v in speeds]
-        for kernel in KERNELS:
+        for kernel in kernels(device):
             realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel)
             call = lambda: realtime.assess([model] * count, states, [ego] * count)  # noqa: E731
             call()  # stages, compiles, captures

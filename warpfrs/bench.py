@@ -1,13 +1,14 @@
-"""`warpfrs bench`: kernel timings on the paper grid, with a sparse-matrix peer measured in the same run.
+"""`warpfrs bench`: kernel timings on the paper grid, with the peers measured in the same run.
 
 Rows: each FRS step (1..K) from a known initial state, launched over its support box, and a dense
-step (all 501,228 states carry mass, whole-grid launch), for the scatter and gather kernels; the K-step FRS plus collision as the engine runs it,
-for both kernels, the real-time path (`RealtimeFRS`), many vehicles in one batched call and the
-Markov baseline;
-the first launch in a fresh process with an empty kernel cache (compile) and with a warm one; and
-the same step as sparse matrix-vector products: scipy CSR (matrix built beforehand, not timed) and
-torch CSR with the values rebuilt from q on each call (CPU, and CUDA when there). Needs only warp
-and numpy; a peer whose package is missing is skipped.
+step (all 501,228 states carry mass, whole-grid launch), for the engine's scatter and gather
+kernels; the K-step FRS plus collision as the engine runs it, for both kernels; the real-time path
+(`RealtimeFRS`) with each of its step kernels, and many vehicles in one batched call; the Markov
+baseline; the first launch in a fresh process with an empty kernel cache (compile) and with a warm
+one. Peers: the same step as sparse matrix-vector products, scipy CSR (matrix built beforehand,
+not timed) and torch CSR with the values rebuilt from q on each call (CPU, and CUDA when there),
+and the paper-literal step (the box integral in every transfer thread). Needs only warp and
+numpy; a peer whose package is missing is skipped.
 """
 import json
 import os
@@ -27,7 +28,7 @@ from warpfrs.engine import BUCKETS, Engine, Vehicle
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
-from warpfrs.realtime import KERNELS, RealtimeFRS
+from warpfrs.realtime import RealtimeFRS, kernels
 
 INITIAL_STATE = (0.0, 0.0, 28.0, 0.1)  # m, m, m/s, m/s: a cell centre of the paper grid
 
@@ -179,15 +180,15 @@ def run_bench(args) -> int:
     p_last, boxes = frs("scatter")[steps - 1], engine.boxes(p0, q.numpy())
     literal = {"step": steps, "cells": "support box" if device != "cpu" else "states with mass"}
     literal_repeat = repeat if device != "cpu" else 1  # seconds a call on the CPU
-    literal[f"step{steps}_ms"] = statistics.median(timed(step_only(engine, "literal", p_last, q[steps - 1],
-                                                                   boxes[steps - 1], mixture=bench_model(1)), literal_repeat, sync))
+    last_step = step_only(engine, "literal", p_last, q[steps - 1], boxes[steps - 1], mixture=bench_model(1))
+    literal[f"step{steps}_ms"] = statistics.median(timed(last_step, literal_repeat, sync))
     if device != "cpu":  # on the CPU the dense literal step would take minutes
-        literal["dense_step_ms"] = statistics.median(timed(step_only(engine, "literal", dense, q[0], mixture=bench_model(1)),
-                                                           repeat, sync))
+        dense_step = step_only(engine, "literal", dense, q[0], mixture=bench_model(1))
+        literal["dense_step_ms"] = statistics.median(timed(dense_step, repeat, sync))
     results["literal"] = literal
     print(f"  paper-literal step {steps}: {literal[f'step{steps}_ms']:.3f} ms", flush=True)
     results["realtime"] = {}
-    for kernel in KERNELS:
+    for kernel in kernels(device):
         realtime = RealtimeFRS(engine, steps, kernel=kernel)
         realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
         results["realtime"][kernel] = {
@@ -265,8 +266,8 @@ def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None, m
         from warpfrs.models import gauss_legendre
 
         i = engine.inputs
-        parts = [wp.array(np.asarray(getattr(mixture, name))[0], dtype=dtype, device=dev)
-                 for name, dtype in (("weights", wp.float64), ("mean", wp.vec2d), ("std", wp.vec2d), ("rho", wp.float64))]
+        fields = (("weights", wp.float64), ("mean", wp.vec2d), ("std", wp.vec2d), ("rho", wp.float64))
+        parts = [wp.array(np.asarray(getattr(mixture, name))[0], dtype=dtype, device=dev) for name, dtype in fields]
         constants = [wp.vec2d(i.ax.lo, i.ay.lo), wp.vec2d(i.ax.step, i.ay.step), *gauss_legendre(dev)]
 
     def move():
@@ -310,7 +311,7 @@ def print_table(r: dict) -> None:
     print(f"support (states with mass) after each step: {r['scatter']['support']}")
     print(f"launch box (states) at each step: {r['scatter']['box_states']}")
     print(f"real-time launch regions (sheared rows, states) at each step: {r['realtime']['region_states']}")
-    for kernel in KERNELS:
+    for kernel in kernels(r["device"]):
         row = r["realtime"][kernel]
         print(f"realtime path, {kernel} kernel (preallocated, CUDA graph on GPUs): {row['frs_ms']:.3f} ms for "
               f"{steps} steps + collision, of which {row['replay_ms']:.3f} ms replaying the device work and copies")
@@ -319,7 +320,8 @@ def print_table(r: dict) -> None:
           f"collision each, {b['replay_ms']:.3f} ms of it replaying the device work and copies")
     print(f"markov baseline (joint state x input chain, scatter): {r['markov']['frs_ms']:.3f} ms for "
           f"{steps} steps + collision")
-    best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]] + [r["realtime"][kernel]["frs_ms"] for kernel in KERNELS])
+    best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]]
+               + [r["realtime"][kernel]["frs_ms"] for kernel in kernels(r["device"])])
     lit = r["literal"]
     ours = r["scatter"][f"step{steps}_ms"]
     print(f"peer paper-literal (box integral in every transfer thread), step {steps} over the {lit['cells']}: "

@@ -31,6 +31,11 @@ from warpfrs.models import PredictedModel, launch_box_probabilities
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter", "auto")
 AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / per region cell (see `_factored_now`)
+
+
+def kernels(device: str) -> tuple:
+    """The step kernels `RealtimeFRS` runs on `device` ("auto" chooses on the host: CPU only)."""
+    return KERNELS if device == "cpu" else KERNELS[:2]
 CACHED_PLANS = 1 << 16  # initial boxes whose steps' regions are kept
 
 

@@ -17,7 +17,8 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def literal_scatter(L: Lattice, p: wp.array3d(dtype=float), weights: wp.array(dtype=wp.float64),
                     mean: wp.array(dtype=wp.vec2d), std: wp.array(dtype=wp.vec2d), rho: wp.array(dtype=wp.float64),
-                    a_lo: wp.vec2d, a_step: wp.vec2d, gl_x: wp.array(dtype=wp.float64), gl_w: wp.array(dtype=wp.float64), z: wp.array3d(dtype=float),
+                    a_lo: wp.vec2d, a_step: wp.vec2d, gl_x: wp.array(dtype=wp.float64),
+                    gl_w: wp.array(dtype=wp.float64), z: wp.array3d(dtype=float),
                     outside: wp.array3d(dtype=wp.float64), stuck: wp.array3d(dtype=wp.float64), k: int, S: Sources):
     """`transfer.scatter` of one vehicle's step k with q(u) integrated in the thread from the
     step's mixture (weights, mean, std, rho per maneuver)."""
