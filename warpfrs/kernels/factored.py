@@ -20,7 +20,7 @@ moves by the same whole number of cells plus one fraction for every cell of its 
 import warp as wp
 
 from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, centre, covered, first_source,
-                                      flat, in_row, region_cell, row_start, snapped, sped)
+                                      flat, in_row, region_cell, row_start, snapped, sped, velocity_rows)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -90,11 +90,8 @@ def unforeseen(L: Lattice, p: wp.array3d(dtype=float), z: wp.array2d(dtype=float
     b = r / steps
     k = r - b * steps
     row = k * p.shape[0] + b
-    ivx = v / L.n[3]
-    ivy = v - ivx * L.n[3]
-    x0 = row_start(region, row, 0, ivx)
-    y0 = row_start(region, row, 1, ivy)
-    if not (in_row(region, row, 0, x0, ivx) and in_row(region, row, 1, y0, ivy)):
+    ivx, ivy, x0, y0, held = velocity_rows(L, region, row, v)
+    if not held:
         return
     n = region.n[row]
     for ix in range(x0, wp.min(x0 + n[0], L.n[0])):

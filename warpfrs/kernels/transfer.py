@@ -229,6 +229,17 @@ def in_row(S: Sources, b: int, pos: int, j: int, vel_cell: int) -> bool:
 
 
 @wp.func
+def velocity_rows(L: Lattice, S: Sources, b: int, v: int):
+    """(ivx, ivy, x0, y0, held) of flat velocity cell v: its indices, the first cells of its x and
+    y rows in vehicle b's region, and whether the region holds that velocity cell."""
+    ivx = v / L.n[3]
+    ivy = v - ivx * L.n[3]
+    x0 = row_start(S, b, 0, ivx)
+    y0 = row_start(S, b, 1, ivy)
+    return ivx, ivy, x0, y0, in_row(S, b, 0, x0, ivx) and in_row(S, b, 1, y0, ivy)
+
+
+@wp.func
 def source(L: Lattice, S: Sources, t: int):
     """(vehicle, ix, iy, ivx, ivy, flat index) of the t-th state a launch covers."""
     b = batch_member(S.offsets, t)
@@ -523,11 +534,8 @@ def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dty
     values."""
     b, k, v = wp.tid()
     r = (k + 1) * p.shape[0] + b
-    ivx = v / L.n[3]
-    ivy = v - ivx * L.n[3]
-    x0 = row_start(region, r, 0, ivx)
-    y0 = row_start(region, r, 1, ivy)
-    if not (in_row(region, r, 0, x0, ivx) and in_row(region, r, 1, y0, ivy)):
+    ivx, ivy, x0, y0, held = velocity_rows(L, region, r, v)
+    if not held:
         return
     n = region.n[r]
     e = ego[b, k]
