@@ -3,9 +3,9 @@
 Under input u = (ax, ay) the longitudinal pair (x, vx) moves with ax alone and the lateral pair
 (y, vy) with ay alone; only the share c(u | v) = q(u) / Z(v) of the source's velocity cell v
 (0 where u is not admissible) couples them. So the step factorises:
-- `lateral`: for every cell (x, y', vx, vy') of the `mid` box (x and vx of the source box, y and
-  vy of the target box) and every ax row a, h[a] sums over the ay rows the sources (x, y, vx, vy)
-  whose lateral move lands on (y', vy'), each times c and its mapping weights;
+- `lateral`: for every cell (x, y', vx, vy') of the `mid` region (x and vx of the source region,
+  y and vy of the target region) and every ax row a, h[a] sums over the ay rows the sources
+  (x, y, vx, vy) whose lateral move lands on (y', vy'), each times c and its mapping weights;
 - `longitudinal`: every target cell sums over the ax rows the cells of h[a] whose longitudinal
   move lands on it.
 Per target cell that is 7 x 2 x 2 source reads and 63 shares q(u) / Z(v), then 9 x 2 x 2 reads of
