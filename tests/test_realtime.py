@@ -23,11 +23,17 @@ def forms(device):
     return [(kernel, boxes) for kernel, boxes in FORMS if kernel != "auto" or device == "cpu"]
 
 
-@pytest.mark.parametrize("kernel, boxes", FORMS)
-def test_matches_propagate_over_repeated_calls(device, kernel, boxes):
-    """Each form over calls that reuse and outgrow the launch sizes."""
-    if (kernel, boxes) not in forms(device):
+@pytest.fixture(params=FORMS, ids=[f"{kernel}-{boxes}" for kernel, boxes in FORMS])
+def form(request, device):
+    """(kernel, boxes) of one form that runs on `device`."""
+    if request.param not in forms(device):
         pytest.skip("the per-move choice runs on the CPU only")
+    return request.param
+
+
+def test_matches_propagate_over_repeated_calls(device, form):
+    """Each form over calls that reuse and outgrow the launch sizes."""
+    kernel, boxes = form
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     realtime = RealtimeFRS(engine, steps=4, kernel=kernel, boxes=boxes)
@@ -41,13 +47,11 @@ def test_matches_propagate_over_repeated_calls(device, kernel, boxes):
         np.testing.assert_allclose(realtime(model, state, ego), expected, atol=2e-6)
 
 
-@pytest.mark.parametrize("kernel, boxes", FORMS)
-def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, kernel, boxes):
+def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, form):
     """All admissible inputs of the start cell have q = 0 (the mixture sits far above the top box
     and the top box would leave the vx axis), so its mass stays: the shortcut's boxes, which move
     forward, would lose it; the call must notice and give the exact answer."""
-    if (kernel, boxes) not in forms(device):
-        pytest.skip("the per-move choice runs on the CPU only")
+    kernel, boxes = form
     grid = Grid(Axis(0, 30, 1, "x"), Axis(-1, 1, 1, "y"), Axis(4, 6, 1, "vx"), Axis(-0.2, 0.2, 0.2, "vy"))
     inputs = Inputs(Axis(-1, 1, 1, "ax"), Axis(-0.5, 0.5, 0.5, "ay"))
     engine = Engine(grid, inputs, Constraints.none(), 0.6, "nearest", device)
@@ -61,10 +65,8 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, kernel, boxes):
     assert expected.collision_step[0] > 0.99
 
 
-@pytest.mark.parametrize("kernel, boxes", FORMS)
-def test_batch_matches_one_vehicle_at_a_time(device, kernel, boxes):
-    if (kernel, boxes) not in forms(device):
-        pytest.skip("the per-move choice runs on the CPU only")
+def test_batch_matches_one_vehicle_at_a_time(device, form):
+    kernel, boxes = form
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     rng = np.random.default_rng(12)

@@ -176,8 +176,9 @@ def run_bench(args) -> int:
         row["dense_step_ms"] = statistics.median(timed(step_only(engine, kernel, dense, q[0]), repeat, sync))
         row["support"] = [int(np.count_nonzero(p_all[k].numpy())) for k in range(steps + 1)]
         results[kernel] = row
+        if kernel == "scatter":
+            p_last = p_all[steps - 1]  # where the paper-literal peer's step starts
         print(f"  {kernel}: {row['frs_ms']:.2f} ms for {steps} steps + collision", flush=True)
-    p_last, boxes = frs("scatter")[steps - 1], engine.boxes(p0, q.numpy())
     literal = {"step": steps, "cells": "support box" if device != "cpu" else "states with mass"}
     literal_repeat = repeat if device != "cpu" else 1  # seconds a call on the CPU
     last_step = step_only(engine, "literal", p_last, q[steps - 1], boxes[steps - 1], mixture=bench_model(1))
