@@ -79,6 +79,14 @@ def test_batch_matches_one_vehicle_at_a_time(device, form):
     for b in range(3):
         expected = propagate(models[b], Initial(state=states[b]), plans[b], engine=engine).collision_step
         np.testing.assert_allclose(got[b], expected, atol=2e-6)
+    # all four slots; two vehicles share an initial box that no earlier call planned
+    fresh = [28.9, 0.0, 23.1, 0.2]
+    order = [3, 1, 2, 3]
+    states, models, plans = states + [fresh], models + [models[0]], plans + [plans[0]]
+    got = realtime.assess([models[i] for i in order], [states[i] for i in order], [plans[i] for i in order])
+    for b, i in enumerate(order):
+        expected = propagate(models[i], Initial(state=states[i]), plans[i], engine=engine).collision_step
+        np.testing.assert_allclose(got[b], expected, atol=2e-6)
 
 
 def test_scatter_over_boxes_of_several_vehicles(device):
@@ -164,3 +172,22 @@ def test_moves_may_alternate_between_kernels():
         realtime._factored_now = lambda k: pattern[k]
         realtime(problem.model, problem.initial.state, problem.ego_positions)
         np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_branchless_kernels_on_the_cpu(case):
+    """The GPU form of the factored step (loads masked rather than skipped), run on the CPU so
+    that every CI run checks it against the float64 reference."""
+    from warpfrs.kernels import factored
+
+    rng = np.random.default_rng(7000 + case)
+    problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping=["split", "nearest"][case % 2],
+                                                  constrained=case % 4 < 2, initial="state")
+    engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
+    steps, modes = problem.model.weights.shape
+    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored")
+    realtime._kernels = factored.specialised(*problem.inputs.shape, branchless=True)
+    got = realtime(problem.model, problem.initial.state, problem.ego_positions)
+    pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
+    np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
+    np.testing.assert_allclose(got, pk_ref, atol=2e-6)

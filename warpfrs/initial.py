@@ -3,6 +3,7 @@
 Either a known state (x, y, vx, vy), mapped onto the grid with the run's mapping, or an independent
 normal per axis whose cell masses are CDF differences over each cell's extent, normalised to 1.
 """
+import functools
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -61,13 +62,17 @@ def point_cells(grid: Grid, mapping: str, states) -> tuple:
 _BITS = ((np.arange(16)[:, None] >> np.arange(4)[None, :]) & 1).astype(bool)   # (16, 4): corner c, axis
 
 
+@functools.lru_cache(maxsize=16)
 def _axis_table(grid: Grid) -> tuple:
     """Per axis (4,): lowest centre, step, top index, and the range a known state may take (the
     grid for positions, the admissible range for velocities)."""
     lo = np.array([a.lo for a in grid.axes])
     step = np.array([a.step for a in grid.axes])
     half = np.where(np.arange(4) >= 2, step / 2, 0.0)
-    return (lo, step, np.array(grid.shape) - 1, lo - half, np.array([a.hi for a in grid.axes]) + half)
+    table = (lo, step, np.array(grid.shape) - 1, lo - half, np.array([a.hi for a in grid.axes]) + half)
+    for column in table:
+        column.flags.writeable = False  # cached: shared by every call
+    return table
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,8 @@ AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / 
 def kernels(device: str) -> tuple:
     """The step kernels `RealtimeFRS` runs on `device` ("auto" chooses on the host: CPU only)."""
     return KERNELS if device == "cpu" else KERNELS[:2]
-CACHED_PLANS = 1 << 16  # initial boxes whose steps' regions are kept
+CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
+_LATERAL = np.array([0, 1, 0, 1], dtype=bool)  # a mid region's y and vy come from the target region, x and vx from the source
 
 
 class RealtimeFRS:
@@ -75,17 +76,24 @@ class RealtimeFRS:
         self.q = wp.zeros((B * K, n_u), dtype=wp.float32, device=dev)
         self.z = wp.zeros((B * K, nvel), dtype=wp.float32, device=dev)
         self.p = wp.zeros((B, K + 1, n), dtype=wp.float32, device=dev)
-        self.stuck = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
-        self.p_step = wp.zeros((B, K), dtype=wp.float32, device=dev)
         # read back in one copy: P_k, the stuck mass of each step, unforeseen stuck cells per step
         self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
+        self._summary = self._summary_host.numpy()
+        self._kernels, self._bits = self._specialised()
+        self._p_flat = self.p.reshape((B * (K + 1) * n,))
+        self._c = wp.zeros(B * K * engine.inputs.ay.n * nvel if self.kernel != "scatter" else 1,
+                           dtype=wp.types.vector(length=engine.inputs.ax.n, dtype=wp.float32),
+                           device=dev)  # the factored step's shares q(u) / Z(v), see `factored.specialised`
         if self.kernel != "scatter":
             self._tables = self._velocity_sources()
-        if self.kernel != "factored":
+        if self.kernel != "factored":  # the scatter's off-grid and stuck mass, spread over buckets
             self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
+            self.stuck = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
         self._stuck_cells = [~engine.admissible_table().any(axis=2)] * K
-        self._plans = {}  # initial box (8 ints as bytes) -> its steps' regions (see `_plan`)
+        self._plans = _Plans(engine, self._stuck_cells)
+        self._strides = np.cumprod((engine.grid.shape[1:] + (1,))[::-1])[::-1]  # flat index of (ix, iy, ivx, ivy)
+        self._vehicle_offsets = np.arange(B) * (K + 1) * n
         self._capacity = None  # threads per launch the current graph (or plan) was sized for
         self._h = None  # the factored kernel's intermediate, sized with the capacity
         self._graph = None
@@ -99,78 +107,57 @@ class RealtimeFRS:
         """P_k (len(models), K) float64 for up to `batch` vehicles, each in its own grid frame.
 
         The host side is vectorised over the vehicles and runs once per call, before the launches."""
-        e, K = self.engine, self.steps
+        e, K, B = self.engine, self.steps, self.batch
         count = len(models)
-        assert 0 < count <= self.batch and len(states) == len(ego_positions) == count, "batch size"
-        host = self._in.host
+        assert 0 < count <= B and len(states) == len(ego_positions) == count, "batch size"
+        assert all(len(m.weights) == K for m in models), "one mixture per step"
+        host, rows, cells = self._in.host, count * K, count * MAX_CELLS
         for name in ("weights", "mean", "std", "rho"):
-            values = np.stack([getattr(m, name) for m in models])             # (count, K, M, ...)
-            assert values.shape[1:3] == (K, self.modes), "model shape must match the buffers"
-            host[name][:count * K] = values.reshape((count * K,) + values.shape[2:])
+            values = np.concatenate([getattr(m, name) for m in models])      # (count K, M, ...)
+            assert values.shape[1] == self.modes, "model shape must match the buffers"
+            host[name][:rows] = values
         index, weight = point_cells(e.grid, e.mapping, states)                 # (count, 16, 4), (count, 16)
-        flat = np.ravel_multi_index(index.reshape(-1, 4).T, e.grid.shape).reshape(count, MAX_CELLS)
-        flat += (np.arange(count) * (K + 1) * e.grid.size)[:, None]
-        host["cell_index"][...] = -1
-        host["cell_index"][:count * MAX_CELLS] = np.where(weight > 0, flat, -1).ravel()
-        host["cell_mass"][...] = 0.0
-        host["cell_mass"][:count * MAX_CELLS] = weight.ravel()
-        host["ego"][...] = 0.0
+        flat = index @ self._strides + self._vehicle_offsets[:count, None]
+        host["cell_index"][:cells] = np.where(weight > 0, flat, -1).ravel()
+        host["cell_mass"][:cells] = weight.ravel()
         host["ego"][:count] = np.asarray(ego_positions, dtype=float).reshape(count, K, 2)
+        if count < B:  # unused slots: no initial cells, nothing to place
+            host["cell_index"][cells:] = -1
         live = weight[..., None] > 0
         first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
                                 np.where(live, index, -1).max(axis=1)], axis=1)   # (count, 8)
-        plan = self._plan(first)
-        foreseen = plan[-1]
+        plan = self._plans.get(first)
         sizes = self._stage_regions(*plan)
         if self._capacity is None or np.any(sizes > self._capacity):
             grown = sizes if self._capacity is None else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64))
             self._resize(grown)
         self.replay()
         self.wp.synchronize_device(e.device)
-        summary = self._summary_host.numpy()[:count]
+        summary = self._summary[:count]
         p_step = summary[:, :K].copy()
-        unforeseen = ~foreseen & ((summary[:, K:2 * K] > 0) | (summary[:, 2 * K:] > 0))
+        unforeseen = ~plan[-1] & ((summary[:, K:2 * K] > 0) | (summary[:, 2 * K:] > 0))
         for b in np.flatnonzero(unforeseen.any(axis=1)):
             p_step[b] = self._exact(b, states[b], ego_positions[b])
         return p_step
-
-    def _plan(self, first: np.ndarray) -> tuple:
-        """The sheared regions (`support.sheared`) of steps 0..K of vehicles with initial boxes
-        `first` (count, 8: lo, hi): lo, n (count, K + 1, 4), x_start (count, K + 1, nvx), y_start
-        (count, K + 1, nvy), and foreseen (count, K), whether each step allowed for stuck cells."""
-        keys = [row.tobytes() for row in first.astype(np.int32)]
-        missing = [i for i, key in enumerate(keys) if key not in self._plans]
-        if missing:
-            if len(self._plans) + len(missing) > CACHED_PLANS:
-                self._plans.clear()
-            e = self.engine
-            steps = support.sheared(e.grid, e.inputs, e.dt, (first[missing, :4], first[missing, 4:]), self._stuck_cells)
-            parts = [np.stack([step[i] for step in steps], axis=1) for i in range(4)]
-            foreseen = np.stack([step[4] for step in steps[:-1]], axis=1)
-            for j, i in enumerate(missing):
-                self._plans[keys[i]] = tuple(part[j] for part in parts) + (foreseen[j],)
-        plans = [self._plans[key] for key in keys]
-        return tuple(np.stack(part) for part in zip(*plans))
 
     def _stage_regions(self, lo, n, x_start, y_start, foreseen) -> np.ndarray:
         """Write the regions of steps 0..K, the factored kernel's mid regions and their prefix
         sums; returns the threads each launch needs: the regions' totals (K + 1), then the mid
         regions' (K) (vehicles past the count get empty regions)."""
         host, count, K = self._in.host, len(lo), self.steps
-        for name in ("box_lo", "box_n", "x_start", "y_start", "mid_lo", "mid_n", "foreseen"):
-            host[name][...] = 0
         host["foreseen"][:count * K] = foreseen.ravel()
         host["box_lo"][:, :count] = lo.transpose(1, 0, 2)
         host["box_n"][:, :count] = n.transpose(1, 0, 2)
         host["x_start"][:, :count] = x_start.transpose(1, 0, 2)
         host["y_start"][:, :count] = y_start.transpose(1, 0, 2)
-        lateral = np.array([0, 1, 0, 1], dtype=bool)  # y and vy from the target region, x and vx from the source
-        host["mid_lo"][:, :count] = np.where(lateral, lo[:, 1:], lo[:, :-1]).transpose(1, 0, 2)
-        host["mid_n"][:, :count] = np.where(lateral, n[:, 1:], n[:, :-1]).transpose(1, 0, 2)
+        host["mid_lo"][:, :count] = np.where(_LATERAL, lo[:, 1:], lo[:, :-1]).transpose(1, 0, 2)
+        host["mid_n"][:, :count] = np.where(_LATERAL, n[:, 1:], n[:, :-1]).transpose(1, 0, 2)
+        if count < self.batch:
+            for name in ("box_n", "mid_n"):
+                host[name][:, count:] = 0
         totals = []
         for sizes, offsets in ((host["box_n"], host["offsets"]), (host["mid_n"], host["mid_offsets"])):
-            offsets[:, 0] = 0
-            offsets[:, 1:] = np.cumsum(np.prod(sizes, axis=2), axis=1)
+            np.cumsum(np.prod(sizes, axis=2), axis=1, out=offsets[:, 1:])
             totals.append(offsets[:, -1])
         return np.concatenate(totals).astype(np.int64)
 
@@ -197,14 +184,27 @@ class RealtimeFRS:
         """Size the launches (and the factored intermediate) for `capacity` threads; recapture."""
         self._capacity = capacity
         if self.kernel != "scatter":
-            self._h = self.wp.zeros((self.engine.inputs.ax.n, int(capacity[self.steps + 1:].max())),
-                                    dtype=self.wp.float32, device=self.engine.device)
+            self._h = self.wp.zeros(self.engine.inputs.ax.n * int(capacity[self.steps + 1:].max()),
+                                    dtype=self.wp.float32, device=self.engine.device)  # ax rows of columns
         self._graph = None
         if self.engine.device.startswith("cuda") and self.use_boxes:  # (the states-with-mass launch syncs)
             self._launch()  # compile and load every kernel before capturing
             with self.wp.ScopedCapture(device=self.engine.device) as capture:
                 self._launch()
             self._graph = capture.graph
+
+    def _specialised(self) -> tuple:
+        """The step kernels built for this input shape (`factored.specialised`) and the bit rows
+        of admissible inputs they read."""
+        from warpfrs.kernels import factored
+
+        e = self.engine
+        if e.inputs.ax.n > factored.MAX_AX:
+            raise InputError(f"inputs.ax: the real-time kernels take at most {factored.MAX_AX} rows, got "
+                             f"{e.inputs.ax.n}")
+        table = e.admissible_table().reshape(-1, e.inputs.ax.n, e.inputs.ay.n).transpose(1, 2, 0)
+        bits = self.wp.array(factored.admissible_rows(table), dtype=self.wp.int32, device=e.device)
+        return factored.specialised(e.inputs.ax.n, e.inputs.ay.n, branchless=e.device != "cpu"), bits
 
     def _velocity_sources(self) -> tuple:
         """The factored kernel's tables of velocity sources, vx then vy (see `velocity_sources`)."""
@@ -215,17 +215,14 @@ class RealtimeFRS:
         tables = []
         for axis, n_a in ((2, e.inputs.ax.n), (3, e.inputs.ay.n)):
             n = e.grid.axes[axis].n
-            index = wp.zeros((n_a, n), dtype=wp.vec2i, device=e.device)
-            weight = wp.zeros((n_a, n), dtype=wp.vec2, device=e.device)
-            wp.launch(factored.velocity_sources, dim=(n_a, n), inputs=[e.lattice, axis, index, weight, overflow],
+            moves = wp.zeros((n_a, n), dtype=wp.vec4i, device=e.device)
+            shares = wp.zeros((n_a, n), dtype=wp.vec4, device=e.device)
+            wp.launch(factored.velocity_sources, dim=(n_a, n), inputs=[e.lattice, axis, moves, shares, overflow],
                       device=e.device)
-            tables += [index, weight]
+            tables += [moves, shares]
         if overflow.numpy()[0]:
             raise InputError("grid: a velocity cell receives from more than two cells per input row; "
                              "use kernel 'scatter'")
-        if e.inputs.ax.n > factored.MAX_AX:
-            raise InputError(f"inputs.ax: the factored kernel takes at most {factored.MAX_AX} rows, got "
-                             f"{e.inputs.ax.n}; use kernel 'scatter'")
         return tuple(tables)
 
     def _sources(self, k: int, mid: bool = False):
@@ -257,13 +254,15 @@ class RealtimeFRS:
         B, K, n_u = self.batch, self.steps, e.inputs.size
         v = self._in.views
         self._in.upload()
-        zeroed = (self.stuck, self.p_step, self.summary) + ((self.p, self.outside) if self.kernel != "factored" else ())
-        for arr in zeroed:
+        scatters = self.kernel != "factored"
+        for arr in (self.summary,) + ((self.p, self.outside, self.stuck) if scatters else ()):
             arr.zero_()
         wp.launch(T.place, dim=B * MAX_CELLS, device=dev,
                   inputs=[self.p.reshape((B * (K + 1) * e.grid.size,)), v["cell_index"], v["cell_mass"]])
         launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
-        e.normalisers(self.q, self.z)
+        normaliser = self._kernels[0]
+        wp.launch(normaliser, dim=(self.z.shape[0], e.inputs.ay.n, self.z.shape[1]), device=dev,
+                  inputs=[self._bits, self.q, self.z, self._c, int(self.kernel != "scatter")])
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
         for k in range(K):
@@ -274,8 +273,9 @@ class RealtimeFRS:
         if self.kernel != "scatter":
             self._unforeseen()
         wp.launch(T.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
-                  inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.p_step])
-        wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.p_step, self.stuck, self.summary], device=dev)
+                  inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.summary])
+        if scatters:
+            wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.summary], device=dev)
         wp.copy(self._summary_host, self.summary)
 
     def _factored_now(self, k: int) -> bool:
@@ -296,15 +296,14 @@ class RealtimeFRS:
                                self.steps, self.summary])
 
     def _factored_step(self, k: int, q, z) -> None:
-        from warpfrs.kernels import factored
-
-        e, wp, dev, L = self.engine, self.wp, self.engine.device, self.engine.lattice
-        vx_index, vx_weight, vy_index, vy_weight = self._tables
+        wp, dev, L = self.wp, self.engine.device, self.engine.lattice
+        _, lateral, longitudinal = self._kernels
+        vx_moves, vx_shares, vy_moves, vy_shares = self._tables
         src, dst, mid = self._sources(k), self._sources(k + 1), self._sources(k, mid=True)
-        wp.launch(factored.lateral, dim=int(self._capacity[self.steps + 1 + k]), device=dev,
-                  inputs=[L, self.p, e.admissible_device(), q, z, k, src, mid, vy_index, vy_weight, self._h])
-        wp.launch(factored.longitudinal, dim=int(self._capacity[k + 1]), device=dev,
-                  inputs=[L, self.p, z, k, src, mid, dst, vx_index, vx_weight, self._h, self.stuck])
+        wp.launch(lateral, dim=int(self._capacity[self.steps + 1 + k]), device=dev,
+                  inputs=[L, self._p_flat, self._c, k, self.steps, src, mid, vy_moves, vy_shares, self._h])
+        wp.launch(longitudinal, dim=int(self._capacity[k + 1]), device=dev,
+                  inputs=[L, self.p, z, k, src, mid, dst, vx_moves, vx_shares, self._h, self.summary])
 
     def _scatter_step(self, k: int, q, z) -> None:
         e, wp = self.engine, self.wp
@@ -342,3 +341,42 @@ class _Packed:
 
     def upload(self) -> None:
         self.wp.copy(self.device_buffer, self.host_buffer)
+
+
+class _Plans:
+    """The sheared regions (`support.sheared`) of steps 0..K per initial box, computed once per
+    box and kept in row tables, so that a call gathers its vehicles' plans with one index each."""
+
+    def __init__(self, engine: Engine, stuck_cells: list):
+        self.engine, self.stuck_cells = engine, stuck_cells
+        self.rows = {}  # initial box (8 int32 as bytes) -> row of the tables
+        self.tables = None  # lo, n (rows, K + 1, 4), x_start (rows, K + 1, nvx), y_start, foreseen (rows, K)
+
+    def get(self, first: np.ndarray) -> tuple:
+        """lo, n, x_start, y_start and foreseen (whether each step allowed for stuck cells) of the
+        vehicles with initial boxes `first` (count, 8: lo, hi)."""
+        keys = [row.tobytes() for row in first.astype(np.int32)]
+        missing = {}  # key -> its first vehicle
+        for i, key in enumerate(keys):
+            if key not in self.rows:
+                missing.setdefault(key, i)
+        if missing:
+            self._add(first[list(missing.values())], list(missing))
+        rows = [self.rows[key] for key in keys]
+        return tuple(table[rows] for table in self.tables)
+
+    def _add(self, first: np.ndarray, keys: list) -> None:
+        e = self.engine
+        steps = support.sheared(e.grid, e.inputs, e.dt, (first[:, :4], first[:, 4:]), self.stuck_cells)
+        new = [np.stack([step[i] for step in steps], axis=1).astype(np.int32) for i in range(4)]
+        new.append(np.stack([step[4] for step in steps[:-1]], axis=1))
+        if self.tables is None or len(self.rows) + len(keys) > CACHED_PLANS:
+            self.rows, self.tables = {}, [part[:0] for part in new]
+        start, end = len(self.rows), len(self.rows) + len(keys)
+        if end > len(self.tables[0]):  # grow the tables by doubling
+            size = max(2 * len(self.tables[0]), end, 64)
+            self.tables = [np.concatenate([table[:start], np.empty((size - start,) + table.shape[1:], table.dtype)])
+                           for table in self.tables]
+        for table, part in zip(self.tables, new):
+            table[start:end] = part
+        self.rows.update((key, start + i) for i, key in enumerate(keys))

@@ -8,59 +8,25 @@ Under input u = (ax, ay) the longitudinal pair (x, vx) moves with ax alone and t
   (x, y, vx, vy) whose lateral move lands on (y', vy'), each times c and its mapping weights;
 - `longitudinal`: every target cell sums over the ax rows the cells of h[a] whose longitudinal
   move lands on it.
-Per target cell that is 7 x 2 x 2 source reads and 63 shares q(u) / Z(v), then 9 x 2 x 2 reads of
-h, instead of 63 x 4 atomic adds; the result does not depend on thread order. It is the same step as
-`transfer.scatter`; off-grid shares are not tallied (the real-time path reads only P_k), stuck
-mass is.
+Per target cell that is 7 x 2 source reads, each spread over the 9 ax rows by one vector of
+shares, then 9 x 2 reads of h, instead of 63 x 4 atomic adds; the result does not depend on
+thread order. It is the same step as `transfer.scatter`; off-grid shares are not tallied (the
+real-time path reads only P_k), stuck mass is. `specialised` builds the step kernels, and the
+normaliser that writes the shares, for one input shape.
 
 Where a velocity lands is a table per (input row, target cell) of its at most two source cells
-(`velocity_sources`), so clamping at the axis ends follows the scatter kernel exactly; a position
-moves by the same whole number of cells plus one fraction for every cell of its axis (`landing`).
+and their position shifts (`velocity_sources`), so clamping at the axis ends follows the scatter
+kernel exactly; a position moves by the same whole number of cells plus one fraction for every
+cell of its axis (`landing`).
 """
 import warp as wp
 
 from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, centre, covered, first_source,
-                                      flat, in_row, region_cell, row_start, snapped, sped, velocity_rows)
+                                      flat, in_row, region_cell, snapped, sped, velocity_rows)
 
 wp.set_module_options({"enable_backward": False})
 
-MAX_AX = 16  # ax rows the lateral pass keeps in registers (the paper has 9)
-vec_ax = wp.types.vector(length=MAX_AX, dtype=float)
-
-
-@wp.kernel
-def velocity_sources(L: Lattice, axis: int, index: wp.array2d(dtype=wp.vec2i), weight: wp.array2d(dtype=wp.vec2),
-                     overflow: wp.array(dtype=int)):
-    """index / weight[a, t]: the source cells of velocity axis `axis` (2: vx, 3: vy) whose move
-    under input row a lands on cell t, with their mapping weights (unused slots: weight 0).
-
-    Sources that land beyond half a cell off the axis are left out (no input reaching there is
-    admissible); at most two remain, `overflow` counts the cells where more would."""
-    a, t = wp.tid()
-    acc = L.a_lo[axis - 2] + L.a_step[axis - 2] * float(a)
-    n = L.n[axis]
-    first = first_source(L, t, acc * L.dt / L.step[axis])
-    found = int(0)
-    i0 = int(0)
-    i1 = int(0)
-    w0 = float(0.0)
-    w1 = float(0.0)
-    for s in range(wp.max(first, 0), wp.min(first + 4, n)):
-        f = sped(L, axis, s, acc)
-        if f >= -0.5 - SNAP and f <= float(n) - 0.5 + SNAP:
-            w = axis_weight(L, f, n, 1, t)
-            if w > 0.0:
-                if found == 0:
-                    i0 = s
-                    w0 = w
-                elif found == 1:
-                    i1 = s
-                    w1 = w
-                found += 1
-    if found > 2:
-        wp.atomic_add(overflow, 0, 1)
-    index[a, t] = wp.vec2i(i0, i1)
-    weight[a, t] = wp.vec2(w0, w1)
+MAX_AX = 31  # ax rows of one bit row of admissible inputs (the paper has 9)
 
 
 @wp.func
@@ -74,6 +40,45 @@ def landing(L: Lattice, axis: int, v: float, a: float):
         w1 = g - float(off)
         return off, 1.0 - w1, w1
     return int(wp.floor(d + 0.5)), 1.0, 0.0
+
+
+@wp.kernel
+def velocity_sources(L: Lattice, axis: int, moves: wp.array2d(dtype=wp.vec4i), shares: wp.array2d(dtype=wp.vec4),
+                     overflow: wp.array(dtype=int)):
+    """How mass reaches velocity cell t of axis `axis` (2: vx, 3: vy) under input row a: from at
+    most two source cells s, each with the shift `off` of its paired position axis (`landing`).
+    moves[a, t] = (s0, off0, s1, off1); shares[a, t] = the two position weights of each slot
+    times the slot's velocity weight (unused slot: slot 0 repeated with weights 0, so the step
+    kernels may load it without branching).
+
+    Sources that land beyond half a cell off the axis are left out (no input reaching there is
+    admissible); at most two remain, `overflow` counts the cells where more would."""
+    a, t = wp.tid()
+    acc = L.a_lo[axis - 2] + L.a_step[axis - 2] * float(a)
+    n = L.n[axis]
+    first = first_source(L, t, acc * L.dt / L.step[axis])
+    found = int(0)
+    move = wp.vec4i(t, 0, t, 0)
+    share = wp.vec4()
+    for s in range(wp.max(first, 0), wp.min(first + 4, n)):
+        f = sped(L, axis, s, acc)
+        if f >= -0.5 - SNAP and f <= float(n) - 0.5 + SNAP:
+            w = axis_weight(L, f, n, 1, t)
+            if w > 0.0:
+                off, w0, w1 = landing(L, axis - 2, centre(L, axis, s), acc)
+                if found < 2:
+                    move[2 * found] = s
+                    move[2 * found + 1] = off
+                    share[2 * found] = w * w0
+                    share[2 * found + 1] = w * w1
+                found += 1
+    if found > 2:
+        wp.atomic_add(overflow, 0, 1)
+    if found == 1:
+        move[2] = move[0]
+        move[3] = move[1]
+    moves[a, t] = move
+    shares[a, t] = share
 
 
 @wp.kernel
@@ -101,89 +106,165 @@ def unforeseen(L: Lattice, p: wp.array3d(dtype=float), z: wp.array2d(dtype=float
                 return
 
 
-@wp.kernel
-def lateral(L: Lattice, p: wp.array3d(dtype=float), table: wp.array2d(dtype=wp.int32), q: wp.array3d(dtype=float),
-            z: wp.array3d(dtype=float), k: int, src: Sources, mid: Sources, vy_index: wp.array2d(dtype=wp.vec2i),
-            vy_weight: wp.array2d(dtype=wp.vec2), h: wp.array2d(dtype=float)):
-    """h[a, t] for the t-th cell (x, y', vx, vy') of the mid regions and every ax row a: the mass
-    that the inputs (a, any ay) move laterally from vehicle b's step k (p (B, K + 1, N), q (B, K,
-    n_u), z (B, K, velocity cells), admissibility table[u, v]) onto (y', vy').
 
-    The sources' mass for one ay row does not depend on a, so each is read once, divided by its
-    Z and spread over the ax rows (at most MAX_AX, kept in registers); rows without mass skip."""
-    t = wp.tid()
-    if not covered(mid, t):
-        return
-    b = batch_member(mid.offsets, t)
-    ix, iy, ivx, ivy = region_cell(mid, b, t - mid.offsets[b])
-    lo = src.lo[b]  # the source region's bounds, read once (x and vx hold by construction)
-    n = src.n[b]
-    rows = vec_ax()
-    for ib in range(L.n_a[1]):
-        ay = L.a_lo[1] + L.a_step[1] * float(ib)
-        sources = vy_index[ib, ivy]
-        weights = vy_weight[ib, ivy]
-        for slot in range(2):
-            sb = sources[slot]
-            if weights[slot] > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]:
-                off, w0, w1 = landing(L, 1, centre(L, 3, sb), ay)
-                sy = iy - off
-                ry = sy - row_start(src, b, 1, sb)
-                mass = float(0.0)
-                if w0 > 0.0 and ry >= 0 and ry < n[1]:
-                    mass += p[b, k, flat(L, ix, sy, ivx, sb)] * w0
-                if w1 > 0.0 and ry >= 1 and ry <= n[1]:
-                    mass += p[b, k, flat(L, ix, sy - 1, ivx, sb)] * w1
-                v = ivx * L.n[3] + sb
-                zv = z[b, k, v]
-                if mass > 0.0 and zv > 0.0:
-                    scale = mass * weights[slot] / zv
-                    for a in range(MAX_AX):
-                        if a < L.n_a[0]:
-                            u = a * L.n_a[1] + ib
-                            if table[u, v] != 0:
-                                rows[a] += q[b, k, u] * scale
-    for a in range(MAX_AX):
-        if a < L.n_a[0]:
-            h[a, t] = rows[a]
+def admissible_rows(table) -> "np.ndarray":
+    """The admissibility table (n_ax, n_ay, velocity cells) bool as bit rows (n_ay, velocity
+    cells) int32: bit a of [ib, v] set where input (a, ib) is admissible in v."""
+    import numpy as np
+
+    n_ax = table.shape[0]
+    if n_ax > MAX_AX:
+        raise ValueError(f"at most {MAX_AX} ax rows fit the bit rows, got {n_ax}")
+    return (table.astype(np.int64) << np.arange(n_ax)[:, None, None]).sum(axis=0).astype(np.int32)
 
 
-@wp.kernel
-def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=float), k: int, src: Sources,
-                 mid: Sources, dst: Sources, vx_index: wp.array2d(dtype=wp.vec2i),
-                 vx_weight: wp.array2d(dtype=wp.vec2), h: wp.array2d(dtype=float),
-                 stuck: wp.array3d(dtype=wp.float64)):
-    """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each cell,
-    plus the cell's own mass where it cannot move (z[b, k, cell's velocity] = 0; tallied in
-    stuck[b, k + 1, bucket])."""
-    t = wp.tid()
-    if not covered(dst, t):
-        return
-    b = batch_member(dst.offsets, t)
-    ix, iy, ivx, ivy = region_cell(dst, b, t - dst.offsets[b])
-    j = flat(L, ix, iy, ivx, ivy)
-    total = float(0.0)
-    if z[b, k, ivx * L.n[3] + ivy] <= 0.0 and in_row(src, b, 0, ix, ivx) and in_row(src, b, 1, iy, ivy):
-        total = p[b, k, j]
-        if total > 0.0:
-            wp.atomic_add(stuck, b, k + 1, t % stuck.shape[2], wp.float64(total))
-    base = mid.offsets[b]
-    lo = mid.lo[b]  # the mid region's bounds, read once (y and vy hold by construction)
-    n = mid.n[b]
-    ry = iy - row_start(mid, b, 1, ivy)
-    for a in range(L.n_a[0]):
-        ax = L.a_lo[0] + L.a_step[0] * float(a)
-        sources = vx_index[a, ivx]
-        weights = vx_weight[a, ivx]
-        for slot in range(2):
-            sa = sources[slot]
-            wa = weights[slot]
-            if wa > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]:
-                off, w0, w1 = landing(L, 0, centre(L, 2, sa), ax)
-                rx = ix - off - row_start(mid, b, 0, sa)
-                cell = base + ((rx * n[1] + ry) * n[2] + sa - lo[2]) * n[3] + ivy - lo[3]  # h column of (rx, ...)
-                if w0 > 0.0 and rx >= 0 and rx < n[0]:
-                    total += h[a, cell] * wa * w0
-                if w1 > 0.0 and rx >= 1 and rx <= n[0]:
-                    total += h[a, cell - n[1] * n[2] * n[3]] * wa * w1
-    p[b, k + 1, j] = total
+_SPECIALISED = {}
+
+
+def specialised(n_ax: int, n_ay: int, branchless: bool):
+    """(normaliser, lateral, longitudinal) for n_ax x n_ay inputs, built once per shape and form.
+
+    With the row counts compile-time constants every row loop unrolls, and the shares of one
+    source are one vector of n_ax. `branchless` (for GPUs): a source's loads do not wait on
+    tests of earlier ones (a source outside the region is masked after its load; only a second
+    source of a velocity cell, which the axis ends alone have, is a branch), so a thread issues
+    the loads of all its rows together: on a GPU a thread's chain of dependent loads and its
+    instruction count, not its arithmetic, set a step's time. On a CPU, where skipped work is
+    saved time, sources without mass branch past their loads."""
+    key = (n_ax, n_ay, branchless)
+    if key in _SPECIALISED:
+        return _SPECIALISED[key]
+    module = f"{__name__}_{n_ax}x{n_ay}" + ("_branchless" if branchless else "")
+    wp.set_module_options({"enable_backward": False, "max_unroll": max(n_ax, n_ay, 2)}, module=module)
+    rows_t = wp.types.vector(length=n_ax, dtype=float)
+
+    @wp.kernel(module=module)
+    def normaliser(bits: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
+                   c: wp.array(dtype=rows_t), shares: int):
+        """z[r, v] = sum of q[r, u] over the inputs admissible in velocity cell v (bit rows from
+        `admissible_rows`), every row r (vehicle b, step k: b K + k) in one launch of (rows,
+        ay rows, velocity cells); and where `shares` is set, c[(r n_ay + ib) V + v][a] =
+        q[r, (a, ib)] / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step
+        kernels index flat arrays in 32 bits, which is cheaper than Warp's multi-dimensional
+        indexing)."""
+        r, ib, v = wp.tid()
+        total = float(0.0)
+        for jb in range(n_ay):
+            admitted = bits[jb, v]
+            for a in range(n_ax):
+                total += wp.where((admitted >> a) & 1 != 0, q[r, a * n_ay + jb], 0.0)
+        if ib == 0:
+            z[r, v] = total
+        if shares != 0:
+            inverse = wp.where(total > 0.0, 1.0 / wp.where(total > 0.0, total, 1.0), 0.0)
+            admitted = bits[ib, v]
+            row = rows_t()
+            for a in range(n_ax):
+                row[a] = wp.where((admitted >> a) & 1 != 0, q[r, a * n_ay + ib] * inverse, 0.0)
+            c[(r * n_ay + ib) * z.shape[1] + v] = row
+
+    @wp.func
+    def lateral_mass(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
+                     plane: int, top: int, iy: int, sb: int, off: int, w0: float, w1: float) -> float:
+        """The mass that source velocity cell sb sends (split weights w0, w1 after a shift of off
+        cells) to position y = iy of the x row starting at flat index `row` (y stride `plane`)."""
+        sy = iy - off
+        ry = sy - src.y_start[b, sb]
+        held = w0 + w1 > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]
+        mass = float(0.0)
+        if wp.static(branchless) or held:
+            m0 = p[row + wp.clamp(sy, 0, top) * plane + sb]
+            m1 = p[row + wp.clamp(sy - 1, 0, top) * plane + sb]
+            mass = wp.where(held and ry >= 0 and ry < n[1], m0 * w0, 0.0)
+            mass += wp.where(held and ry >= 1 and ry <= n[1], m1 * w1, 0.0)
+        return mass
+
+    @wp.kernel(module=module)
+    def lateral(L: Lattice, p: wp.array(dtype=float), c: wp.array(dtype=rows_t), k: int, steps: int,
+                src: Sources, mid: Sources, vy_moves: wp.array2d(dtype=wp.vec4i),
+                vy_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float)):
+        """h[a C + t] (C = h's columns, len(h) / n_ax) for the t-th cell (x, y', vx, vy') of the
+        mid regions and every ax row a: the mass that the inputs (a, any ay) move laterally from
+        vehicle b's step k (p: (B, K + 1, N) flattened; c: `normaliser`'s shares) onto (y', vy').
+        Regions are sheared.
+
+        A source's mass for one ay row does not depend on a: it is read once and spread over the
+        ax rows by its velocity cell's share vector."""
+        t = wp.tid()
+        if not covered(mid, t):
+            return
+        b = batch_member(mid.offsets, t)
+        ix, iy, ivx, ivy = region_cell(mid, b, t - mid.offsets[b])
+        lo = src.lo[b]  # the source region's bounds (x and vx hold by construction)
+        n = src.n[b]
+        plane = L.n[2] * L.n[3]
+        row = ((b * (steps + 1) + k) * L.n[0] + ix) * L.n[1] * plane + ivx * L.n[3]  # p at (ix, y = 0, ivx, vy = 0)
+        shares = (b * steps + k) * n_ay * plane + ivx * L.n[3]  # c at (ib = 0, vy = 0) of this vx
+        top = L.n[1] - 1
+        rows = rows_t()
+        for ib in range(n_ay):
+            move = vy_moves[ib, ivy]
+            share = vy_shares[ib, ivy]
+            mass = lateral_mass(p, src, b, lo, n, row, plane, top, iy, move[0], move[1], share[0], share[1])
+            if wp.static(branchless) or mass != 0.0:
+                rows += c[shares + ib * plane + move[0]] * mass
+            if share[2] + share[3] > 0.0:  # a second source: at the ends of the vy axis only
+                mass = lateral_mass(p, src, b, lo, n, row, plane, top, iy, move[2], move[3], share[2], share[3])
+                rows += c[shares + ib * plane + move[2]] * mass
+        columns = h.shape[0] / n_ax
+        for a in range(n_ax):
+            h[a * columns + t] = rows[a]
+
+    @wp.func
+    def longitudinal_mass(h: wp.array(dtype=float), base: int, mid: Sources, b: int, lo: wp.vec4i, n: wp.vec4i,
+                          ix: int, ry: int, ivy: int, sa: int, off: int, w0: float, w1: float) -> float:
+        """The mass h's row starting at `base` (an ax row, plus the vehicle's first mid column)
+        holds for target x = ix from source velocity cell sa (split weights w0, w1 after a
+        shift of off cells); ry: the target's row offset in the mid region."""
+        rx = ix - off - mid.x_start[b, sa]
+        held = w0 + w1 > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]
+        mass = float(0.0)
+        if wp.static(branchless) or held:
+            cell = base + ((rx * n[1] + ry) * n[2] + sa - lo[2]) * n[3] + ivy - lo[3]  # h at (rx, ...)
+            last = h.shape[0] - 1
+            h0 = h[wp.clamp(cell, 0, last)]
+            h1 = h[wp.clamp(cell - n[1] * n[2] * n[3], 0, last)]
+            mass = wp.where(held and rx >= 0 and rx < n[0], h0 * w0, 0.0)
+            mass += wp.where(held and rx >= 1 and rx <= n[0], h1 * w1, 0.0)
+        return mass
+
+    @wp.kernel(module=module)
+    def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=float), k: int, src: Sources,
+                     mid: Sources, dst: Sources, vx_moves: wp.array2d(dtype=wp.vec4i),
+                     vx_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float),
+                     summary: wp.array2d(dtype=wp.float64)):
+        """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each
+        cell, plus the cell's own mass where it cannot move (z[b, k, its velocity] = 0; added to
+        summary[b, K + k], the stuck mass of step k + 1). Regions are sheared."""
+        t = wp.tid()
+        if not covered(dst, t):
+            return
+        b = batch_member(dst.offsets, t)
+        ix, iy, ivx, ivy = region_cell(dst, b, t - dst.offsets[b])
+        j = flat(L, ix, iy, ivx, ivy)
+        total = float(0.0)
+        if z[b, k, ivx * L.n[3] + ivy] <= 0.0 and in_row(src, b, 0, ix, ivx) and in_row(src, b, 1, iy, ivy):
+            total = p[b, k, j]
+            if total > 0.0:
+                wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(total))
+        first = mid.offsets[b]
+        columns = h.shape[0] / n_ax
+        lo = mid.lo[b]  # the mid region's bounds (y and vy hold by construction)
+        n = mid.n[b]
+        ry = iy - mid.y_start[b, ivy]
+        for a in range(n_ax):
+            move = vx_moves[a, ivx]
+            share = vx_shares[a, ivx]
+            base = a * columns + first
+            total += longitudinal_mass(h, base, mid, b, lo, n, ix, ry, ivy, move[0], move[1], share[0], share[1])
+            if share[2] + share[3] > 0.0:  # a second source: at the ends of the vx axis only
+                total += longitudinal_mass(h, base, mid, b, lo, n, ix, ry, ivy, move[2], move[3], share[2], share[3])
+        p[b, k + 1, j] = total
+
+    _SPECIALISED[key] = (normaliser, lateral, longitudinal)
+    return _SPECIALISED[key]

@@ -526,8 +526,8 @@ def place(p: wp.array(dtype=float), index: wp.array(dtype=int), mass: wp.array(d
 
 @wp.kernel
 def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dtype=wp.vec2), region: Sources,
-                     half_length: float, half_width: float, p_step: wp.array2d(dtype=float)):
-    """p_step[b, k] += mass of vehicle b's step k + 1 in velocity cell v on the position cells
+                     half_length: float, half_width: float, summary: wp.array2d(dtype=wp.float64)):
+    """summary[b, k] += mass of vehicle b's step k + 1 in velocity cell v on the position cells
     overlapping the ego; one thread per (vehicle, step, velocity cell), no position marginal
     needed (the real-time path). Only the step's region is read (region: every step's regions,
     row k * B + b, with x_start / y_start rows alike): the rest of p may hold an earlier call's
@@ -553,18 +553,15 @@ def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dty
                 if wp.abs(centre(L, 1, iy) - e[1]) < half_width:
                     total += p[b, k + 1, (ix * L.n[1] + iy) * n_vel + v]
     if total > 0.0:
-        wp.atomic_add(p_step, b, k, total)
+        wp.atomic_add(summary, b, k, wp.float64(total))
 
 
 @wp.kernel
-def summarise(p_step: wp.array2d(dtype=float), stuck: wp.array3d(dtype=wp.float64),
-              summary: wp.array2d(dtype=wp.float64)):
-    """summary[b] = [P_1 .. P_K, stuck mass of each step 1..K] (zeroed before): what a real-time
-    call reads back, in one copy. One thread per (vehicle, step, bucket)."""
+def summarise(stuck: wp.array3d(dtype=wp.float64), summary: wp.array2d(dtype=wp.float64)):
+    """summary[b, K + k - 1] += the scatter's stuck mass of step k, summed over its buckets: the
+    real-time call reads P_k and the stuck mass back in one copy. One thread per (vehicle, step,
+    bucket)."""
     b, k, bucket = wp.tid()
-    steps = p_step.shape[1]
-    if bucket == 0 and k < steps:
-        summary[b, k] = wp.float64(p_step[b, k])
     value = stuck[b, k, bucket]
     if k > 0 and value != wp.float64(0.0):
-        wp.atomic_add(summary, b, steps + k - 1, value)
+        wp.atomic_add(summary, b, stuck.shape[1] - 1 + k - 1, value)
