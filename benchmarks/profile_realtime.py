@@ -3,7 +3,7 @@ the median graph replay, and the per-kernel device times of calls launched one b
 launch floor: the replay of a graph of the factored call's shape (its two copies, three memsets and
 7 + 2 K kernel launches) whose kernels do nothing.
 
-    python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50]
+    python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50] [--runs 1 3]
 """
 import argparse
 import statistics
@@ -50,6 +50,8 @@ def main() -> None:
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--vehicles", type=int, nargs="+", default=[1])
     ap.add_argument("--repeat", type=int, default=50)
+    ap.add_argument("--runs", type=int, nargs="+", default=[None],
+                    help="cells per thread of the factored step to compare (default: RealtimeFRS's choice)")
     args = ap.parse_args()
     device = resolve_device(args.device)
     engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
@@ -60,8 +62,10 @@ def main() -> None:
     for count in args.vehicles:
         speeds = np.linspace(22.0, 36.0, count) if count > 1 else [INITIAL_STATE[2]]
         states = [(0.0, 0.0, 20.0 + 0.4 * round((v - 20.0) / 0.4), 0.1) for v in speeds]
-        for kernel in kernels(device):
-            realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel)
+        for kernel, run in [(kernel, run) for kernel in kernels(device)
+                            for run in (args.runs if kernel == "factored" else [None])]:
+            realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel, **({"run": run} if run else {}))
+            kernel = kernel if run is None else f"{kernel}/{run}"
             call = lambda: realtime.assess([model] * count, states, [ego] * count)  # noqa: E731
             call()  # stages, compiles, captures
             rows.append((count, kernel, statistics.median(timed(call, args.repeat, sync)),

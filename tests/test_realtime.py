@@ -176,8 +176,9 @@ def test_moves_may_alternate_between_kernels():
 
 @pytest.mark.parametrize("case", range(6))
 def test_branchless_kernels_on_the_cpu(case):
-    """The GPU form of the factored step (loads masked rather than skipped), run on the CPU so
-    that every CI run checks it against the float64 reference."""
+    """The GPU form of the factored step (loads masked rather than skipped), with runs of 1 to 3
+    cells per thread, run on the CPU so that every CI run checks it against the float64
+    reference."""
     from warpfrs.kernels import factored
 
     rng = np.random.default_rng(7000 + case)
@@ -185,8 +186,9 @@ def test_branchless_kernels_on_the_cpu(case):
                                                   constrained=case % 4 < 2, initial="state")
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
     steps, modes = problem.model.weights.shape
-    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored")
-    realtime._kernels = factored.specialised(*problem.inputs.shape, branchless=True)
+    run = 1 + case % 3
+    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored", run=run)
+    realtime._kernels = factored.specialised(*problem.inputs.shape, branchless=True, run=run)
     got = realtime(problem.model, problem.initial.state, problem.ego_positions)
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
     np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)

@@ -30,6 +30,7 @@ from warpfrs.models import PredictedModel, launch_box_probabilities
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter", "auto")
+RUN_ONE, RUN_MANY = 1, 4  # cells per thread of the factored step, one vehicle / a batch (measured on an H100)
 AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / per region cell (see `_factored_now`)
 
 
@@ -44,11 +45,13 @@ class RealtimeFRS:
     """FRS + collision probability of up to `batch` vehicles per call, preallocated, graphed on CUDA."""
 
     def __init__(self, engine: Engine, steps: int, modes: int = 3, batch: int = 1, vehicle: Vehicle = None,
-                 ego: Vehicle = None, kernel: str = None, boxes: bool = None):
+                 ego: Vehicle = None, kernel: str = None, boxes: bool = None, run: int = None):
         """kernel: "factored" (the default on CUDA), "scatter", or "auto" (the default on the CPU:
         per move, the scatter over the states with mass when they are few, else factored).
         boxes: let the scatter kernel walk the launch regions (its CUDA launch, the default there)
-        rather than the states with mass; the tests use it to run that launch on the CPU."""
+        rather than the states with mass; the tests use it to run that launch on the CPU.
+        run: cells per thread of the factored step (see `factored.specialised`); by default
+        `RUN_ONE` for one vehicle, `RUN_MANY` for a batch."""
         on_cpu = engine.device == "cpu"
         self.kernel = kernel or ("auto" if on_cpu else "factored")
         if self.kernel not in KERNELS:
@@ -56,6 +59,7 @@ class RealtimeFRS:
         if self.kernel == "auto" and not on_cpu:
             raise InputError("kernel: 'auto' chooses each step on the host, so it runs on the CPU only")
         self.engine, self.steps, self.modes, self.batch = engine, steps, modes, batch
+        self.run = run or (RUN_ONE if batch == 1 else RUN_MANY)
         self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
         vehicle, ego = self.vehicle, self.ego_size
@@ -72,18 +76,19 @@ class RealtimeFRS:
             "cell_index": (wp.int32, (B * MAX_CELLS,)), "foreseen": (wp.int32, (B * K,)),
             "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)), "offsets": (wp.int32, (K + 1, B + 1)),
             "x_start": (wp.int32, (K + 1, B, engine.grid.vx.n)), "y_start": (wp.int32, (K + 1, B, engine.grid.vy.n)),
-            "mid_lo": (wp.vec4i, (K, B)), "mid_n": (wp.vec4i, (K, B)), "mid_offsets": (wp.int32, (K, B + 1))})
+            "mid_lo": (wp.vec4i, (K, B)), "mid_n": (wp.vec4i, (K, B)), "mid_offsets": (wp.int32, (K, B + 1)),
+            "runs": (wp.int32, (K + 1, B + 1)), "mid_runs": (wp.int32, (K, B + 1))})
         self.q = wp.zeros((B * K, n_u), dtype=wp.float32, device=dev)
         self.z = wp.zeros((B * K, nvel), dtype=wp.float32, device=dev)
         self.p = wp.zeros((B, K + 1, n), dtype=wp.float32, device=dev)
         # read back in one copy: P_k, the stuck mass of each step, unforeseen stuck cells per step
         self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
+        self._summary_flat = self.summary.reshape((B * 3 * K,))
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
         self._summary = self._summary_host.numpy()
         self._kernels, self._bits = self._specialised()
         self._p_flat = self.p.reshape((B * (K + 1) * n,))
-        self._c = wp.zeros(B * K * engine.inputs.ay.n * nvel if self.kernel != "scatter" else 1,
-                           dtype=wp.types.vector(length=engine.inputs.ax.n, dtype=wp.float32),
+        self._c = wp.zeros(B * K * n_u * nvel if self.kernel != "scatter" else 1, dtype=wp.float32,
                            device=dev)  # the factored step's shares q(u) / Z(v), see `factored.specialised`
         if self.kernel != "scatter":
             self._tables = self._velocity_sources()
@@ -141,9 +146,11 @@ class RealtimeFRS:
         return p_step
 
     def _stage_regions(self, lo, n, x_start, y_start, foreseen) -> np.ndarray:
-        """Write the regions of steps 0..K, the factored kernel's mid regions and their prefix
-        sums; returns the threads each launch needs: the regions' totals (K + 1), then the mid
-        regions' (K) (vehicles past the count get empty regions)."""
+        """Write the regions of steps 0..K, the factored kernel's mid regions and the prefix
+        sums of their cells and of the factored step's runs; returns those totals, the sizes
+        that the launches need (see `_sizes`; vehicles past the count get empty regions)."""
+        from warpfrs.kernels.factored import run_counts
+
         host, count, K = self._in.host, len(lo), self.steps
         host["foreseen"][:count * K] = foreseen.ravel()
         host["box_lo"][:, :count] = lo.transpose(1, 0, 2)
@@ -156,10 +163,20 @@ class RealtimeFRS:
             for name in ("box_n", "mid_n"):
                 host[name][:, count:] = 0
         totals = []
-        for sizes, offsets in ((host["box_n"], host["offsets"]), (host["mid_n"], host["mid_offsets"])):
-            np.cumsum(np.prod(sizes, axis=2), axis=1, out=offsets[:, 1:])
+        for counts, offsets in ((np.prod(host["box_n"], axis=2), host["offsets"]),
+                                (np.prod(host["mid_n"], axis=2), host["mid_offsets"]),
+                                (run_counts(host["box_n"], self.run, 0), host["runs"]),
+                                (run_counts(host["mid_n"], self.run, 1), host["mid_runs"])):
+            np.cumsum(counts, axis=1, out=offsets[:, 1:])
             totals.append(offsets[:, -1])
         return np.concatenate(totals).astype(np.int64)
+
+    def _sizes(self, name: str, k: int) -> int:
+        """The capacity of one launch: the cells of step k's regions ("cells"), of the move from
+        step k's mid regions ("mid"), or the factored step's runs over them ("runs", "mid_runs")."""
+        K = self.steps
+        start = {"cells": 0, "mid": K + 1, "runs": 2 * K + 1, "mid_runs": 3 * K + 2}[name]
+        return int(self._capacity[start + k])
 
     def region_sizes(self) -> np.ndarray:
         """States in each staged vehicle's launch region at steps 0..K, (batch, K + 1)."""
@@ -184,7 +201,7 @@ class RealtimeFRS:
         """Size the launches (and the factored intermediate) for `capacity` threads; recapture."""
         self._capacity = capacity
         if self.kernel != "scatter":
-            self._h = self.wp.zeros(self.engine.inputs.ax.n * int(capacity[self.steps + 1:].max()),
+            self._h = self.wp.zeros(self.engine.inputs.ax.n * int(capacity[self.steps + 1:2 * self.steps + 1].max()),
                                     dtype=self.wp.float32, device=self.engine.device)  # ax rows of columns
         self._graph = None
         if self.engine.device.startswith("cuda") and self.use_boxes:  # (the states-with-mass launch syncs)
@@ -204,7 +221,7 @@ class RealtimeFRS:
                              f"{e.inputs.ax.n}")
         table = e.admissible_table().reshape(-1, e.inputs.ax.n, e.inputs.ay.n).transpose(1, 2, 0)
         bits = self.wp.array(factored.admissible_rows(table), dtype=self.wp.int32, device=e.device)
-        return factored.specialised(e.inputs.ax.n, e.inputs.ay.n, branchless=e.device != "cpu"), bits
+        return factored.specialised(e.inputs.ax.n, e.inputs.ay.n, e.device != "cpu", self.run), bits
 
     def _velocity_sources(self) -> tuple:
         """The factored kernel's tables of velocity sources, vx then vy (see `velocity_sources`)."""
@@ -255,10 +272,11 @@ class RealtimeFRS:
         v = self._in.views
         self._in.upload()
         scatters = self.kernel != "factored"
-        for arr in (self.summary,) + ((self.p, self.outside, self.stuck) if scatters else ()):
-            arr.zero_()
-        wp.launch(T.place, dim=B * MAX_CELLS, device=dev,
-                  inputs=[self.p.reshape((B * (K + 1) * e.grid.size,)), v["cell_index"], v["cell_mass"]])
+        if scatters:
+            for arr in (self.p, self.outside, self.stuck):
+                arr.zero_()
+        wp.launch(T.place, dim=max(B * MAX_CELLS, self.summary.size), device=dev,
+                  inputs=[self._p_flat, v["cell_index"], v["cell_mass"], self._summary_flat])
         launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
         normaliser = self._kernels[0]
         wp.launch(normaliser, dim=(self.z.shape[0], e.inputs.ay.n, self.z.shape[1]), device=dev,
@@ -300,17 +318,20 @@ class RealtimeFRS:
         _, lateral, longitudinal = self._kernels
         vx_moves, vx_shares, vy_moves, vy_shares = self._tables
         src, dst, mid = self._sources(k), self._sources(k + 1), self._sources(k, mid=True)
-        wp.launch(lateral, dim=int(self._capacity[self.steps + 1 + k]), device=dev,
-                  inputs=[L, self._p_flat, self._c, k, self.steps, src, mid, vy_moves, vy_shares, self._h])
-        wp.launch(longitudinal, dim=int(self._capacity[k + 1]), device=dev,
-                  inputs=[L, self.p, z, k, src, mid, dst, vx_moves, vx_shares, self._h, self.summary])
+        views = self._in.views
+        wp.launch(lateral, dim=self._sizes("mid_runs", k), device=dev,
+                  inputs=[L, self._p_flat, self._c, k, self.steps, src, mid, views["mid_runs"][k], vy_moves, vy_shares,
+                          self._h])
+        wp.launch(longitudinal, dim=self._sizes("runs", k + 1), device=dev,
+                  inputs=[L, self.p, z, k, src, mid, dst, views["runs"][k + 1], vx_moves, vx_shares, self._h,
+                          self.summary])
 
     def _scatter_step(self, k: int, q, z) -> None:
         e, wp = self.engine, self.wp
         if not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
             e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
         else:
-            wp.launch(e.transfer.scatter, dim=(int(self._capacity[k]), e.inputs.size), device=e.device,
+            wp.launch(e.transfer.scatter, dim=(self._sizes("cells", k), e.inputs.size), device=e.device,
                       inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k)])
 
 

@@ -21,8 +21,8 @@ cell of its axis (`landing`).
 """
 import warp as wp
 
-from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, centre, covered, first_source,
-                                      flat, in_row, region_cell, snapped, sped, velocity_rows)
+from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre, first_source,
+                                      flat, in_row, snapped, sped, velocity_rows)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -121,29 +121,58 @@ def admissible_rows(table) -> "np.ndarray":
 _SPECIALISED = {}
 
 
-def specialised(n_ax: int, n_ay: int, branchless: bool):
+@wp.func
+def run_cell(S: Sources, b: int, t: int, axis: int, run: int):
+    """(ix, iy, ivx, ivy, rx, ry) of the first cell of the t-th run of vehicle b's sheared
+    region, runs of `run` cells along position axis `axis` (0 or 1); rx, ry: its position
+    indices within the region's rows."""
+    n = S.n[b]
+    runs_x = wp.where(axis == 0, (n[0] + run - 1) / run, n[0])
+    runs_y = wp.where(axis == 1, (n[1] + run - 1) / run, n[1])
+    jx, jy, ivx, ivy = box_cell(S.lo[b], wp.vec4i(runs_x, runs_y, n[2], n[3]), t)
+    rx = wp.where(axis == 0, jx * run, jx)
+    ry = wp.where(axis == 1, jy * run, jy)
+    return rx + S.x_start[b, ivx], ry + S.y_start[b, ivy], ivx, ivy, rx, ry
+
+
+def run_counts(n, run: int, axis: int):
+    """Threads per region of the factored step: its cells (n: (..., 4)), in runs of `run` along
+    position axis `axis`."""
+    import numpy as np
+
+    m = np.array(n)
+    m[..., axis] = -(-m[..., axis] // run)
+    return np.prod(m, axis=-1)
+
+
+def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
     """(normaliser, lateral, longitudinal) for n_ax x n_ay inputs, built once per shape and form.
 
     With the row counts compile-time constants every row loop unrolls, and the shares of one
-    source are one vector of n_ax. `branchless` (for GPUs): a source's loads do not wait on
+    source are one vector of n_ax. A thread of `lateral` (`longitudinal`) computes a run of `run`
+    cells along y (x): the tables and shares it reads serve the whole run, and the run's sources
+    overlap (run + 1 loads for 2 run). `branchless` (for GPUs): a source's loads do not wait on
     tests of earlier ones (a source outside the region is masked after its load; only a second
     source of a velocity cell, which the axis ends alone have, is a branch), so a thread issues
     the loads of all its rows together: on a GPU a thread's chain of dependent loads and its
     instruction count, not its arithmetic, set a step's time. On a CPU, where skipped work is
     saved time, sources without mass branch past their loads."""
-    key = (n_ax, n_ay, branchless)
+    key = (n_ax, n_ay, branchless, run)
     if key in _SPECIALISED:
         return _SPECIALISED[key]
-    module = f"{__name__}_{n_ax}x{n_ay}" + ("_branchless" if branchless else "")
-    wp.set_module_options({"enable_backward": False, "max_unroll": max(n_ax, n_ay, 2)}, module=module)
+    module = f"{__name__}_{n_ax}x{n_ay}_run{run}" + ("_branchless" if branchless else "")
+    wp.set_module_options({"enable_backward": False, "max_unroll": max(n_ax, n_ay, run + 1)}, module=module)
     rows_t = wp.types.vector(length=n_ax, dtype=float)
+    line_t = wp.types.vector(length=run + 1, dtype=float)  # a run's sources along its axis
+    runs_t = wp.types.vector(length=run, dtype=float)
+    block_t = wp.types.matrix(shape=(run, n_ax), dtype=float)  # a run's h rows
 
     @wp.kernel(module=module)
     def normaliser(bits: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-                   c: wp.array(dtype=rows_t), shares: int):
+                   c: wp.array(dtype=float), shares: int):
         """z[r, v] = sum of q[r, u] over the inputs admissible in velocity cell v (bit rows from
         `admissible_rows`), every row r (vehicle b, step k: b K + k) in one launch of (rows,
-        ay rows, velocity cells); and where `shares` is set, c[(r n_ay + ib) V + v][a] =
+        ay rows, velocity cells); and where `shares` is set, c[((r n_ay + ib) n_ax + a) V + v] =
         q[r, (a, ib)] / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step
         kernels index flat arrays in 32 bits, which is cheaper than Warp's multi-dimensional
         indexing)."""
@@ -158,100 +187,135 @@ def specialised(n_ax: int, n_ay: int, branchless: bool):
         if shares != 0:
             inverse = wp.where(total > 0.0, 1.0 / wp.where(total > 0.0, total, 1.0), 0.0)
             admitted = bits[ib, v]
-            row = rows_t()
             for a in range(n_ax):
-                row[a] = wp.where((admitted >> a) & 1 != 0, q[r, a * n_ay + ib] * inverse, 0.0)
-            c[(r * n_ay + ib) * z.shape[1] + v] = row
+                c[((r * n_ay + ib) * n_ax + a) * z.shape[1] + v] = wp.where(
+                    (admitted >> a) & 1 != 0, q[r, a * n_ay + ib] * inverse, 0.0)
 
     @wp.func
-    def lateral_mass(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
-                     plane: int, top: int, iy: int, sb: int, off: int, w0: float, w1: float) -> float:
-        """The mass that source velocity cell sb sends (split weights w0, w1 after a shift of off
-        cells) to position y = iy of the x row starting at flat index `row` (y stride `plane`)."""
-        sy = iy - off
-        ry = sy - src.y_start[b, sb]
-        held = w0 + w1 > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]
-        mass = float(0.0)
+    def lateral_line(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
+                     plane: int, top: int, iy: int, sb: int, off: int, held: bool) -> line_t:
+        """p at y = iy - off - 1 + i (i = 0..run) of source velocity cell sb on the x row that
+        starts at flat index `row` (y stride `plane`); 0 outside vehicle b's source region."""
+        first = src.y_start[b, sb]
+        line = line_t()
         if wp.static(branchless) or held:
-            m0 = p[row + wp.clamp(sy, 0, top) * plane + sb]
-            m1 = p[row + wp.clamp(sy - 1, 0, top) * plane + sb]
-            mass = wp.where(held and ry >= 0 and ry < n[1], m0 * w0, 0.0)
-            mass += wp.where(held and ry >= 1 and ry <= n[1], m1 * w1, 0.0)
-        return mass
+            for i in range(run + 1):
+                sy = iy - off - 1 + i
+                value = p[row + wp.clamp(sy, 0, top) * plane + sb]
+                line[i] = wp.where(held and sy >= first and sy < first + n[1], value, 0.0)
+        return line
+
+    @wp.func
+    def share_row(c: wp.array(dtype=float), i: int, stride: int) -> rows_t:
+        """The ax rows' shares c[i + a stride] of one (step, ay row, velocity cell)."""
+        row = rows_t()
+        for a in range(n_ax):
+            row[a] = c[i + a * stride]
+        return row
+
+    @wp.func
+    def spread(block: block_t, line: line_t, w0: float, w1: float, c: wp.array(dtype=float), i: int,
+               stride: int) -> block_t:
+        """Add to each cell j of a run the mass its sources send (line[j + 1] w0 + line[j] w1)
+        times the ax rows' shares (`share_row`)."""
+        if wp.static(branchless):
+            shares = share_row(c, i, stride)
+            for j in range(run):
+                block[j] = block[j] + shares * (line[j + 1] * w0 + line[j] * w1)
+        else:
+            for j in range(run):
+                mass = line[j + 1] * w0 + line[j] * w1
+                if mass != 0.0:
+                    block[j] = block[j] + share_row(c, i, stride) * mass
+        return block
 
     @wp.kernel(module=module)
-    def lateral(L: Lattice, p: wp.array(dtype=float), c: wp.array(dtype=rows_t), k: int, steps: int,
-                src: Sources, mid: Sources, vy_moves: wp.array2d(dtype=wp.vec4i),
+    def lateral(L: Lattice, p: wp.array(dtype=float), c: wp.array(dtype=float), k: int, steps: int,
+                src: Sources, mid: Sources, runs: wp.array(dtype=int), vy_moves: wp.array2d(dtype=wp.vec4i),
                 vy_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float)):
         """h[a C + t] (C = h's columns, len(h) / n_ax) for the t-th cell (x, y', vx, vy') of the
         mid regions and every ax row a: the mass that the inputs (a, any ay) move laterally from
         vehicle b's step k (p: (B, K + 1, N) flattened; c: `normaliser`'s shares) onto (y', vy').
-        Regions are sheared.
-
-        A source's mass for one ay row does not depend on a: it is read once and spread over the
-        ax rows by its velocity cell's share vector."""
+        One thread per run of cells along y (runs: the runs' prefix sums over the vehicles).
+        Regions are sheared."""
         t = wp.tid()
-        if not covered(mid, t):
+        if t >= runs[runs.shape[0] - 1]:
             return
-        b = batch_member(mid.offsets, t)
-        ix, iy, ivx, ivy = region_cell(mid, b, t - mid.offsets[b])
+        b = batch_member(runs, t)
+        ix, iy, ivx, ivy, rx, ry = run_cell(mid, b, t - runs[b], 1, run)
         lo = src.lo[b]  # the source region's bounds (x and vx hold by construction)
         n = src.n[b]
         plane = L.n[2] * L.n[3]
         row = ((b * (steps + 1) + k) * L.n[0] + ix) * L.n[1] * plane + ivx * L.n[3]  # p at (ix, y = 0, ivx, vy = 0)
-        shares = (b * steps + k) * n_ay * plane + ivx * L.n[3]  # c at (ib = 0, vy = 0) of this vx
+        shares = (b * steps + k) * n_ay * n_ax * plane + ivx * L.n[3]  # c at (ib = 0, a = 0, vy = 0) of this vx
         top = L.n[1] - 1
-        rows = rows_t()
+        block = block_t()
         for ib in range(n_ay):
             move = vy_moves[ib, ivy]
             share = vy_shares[ib, ivy]
-            mass = lateral_mass(p, src, b, lo, n, row, plane, top, iy, move[0], move[1], share[0], share[1])
-            if wp.static(branchless) or mass != 0.0:
-                rows += c[shares + ib * plane + move[0]] * mass
+            sb = move[0]
+            held = share[0] + share[1] > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]
+            line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[1], held)
+            block = spread(block, line, share[0], share[1], c, shares + ib * n_ax * plane + sb, plane)
             if share[2] + share[3] > 0.0:  # a second source: at the ends of the vy axis only
-                mass = lateral_mass(p, src, b, lo, n, row, plane, top, iy, move[2], move[3], share[2], share[3])
-                rows += c[shares + ib * plane + move[2]] * mass
+                sb = move[2]
+                held = sb >= lo[3] and sb < lo[3] + n[3]
+                line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[3], held)
+                block = spread(block, line, share[2], share[3], c, shares + ib * n_ax * plane + sb, plane)
+        m = mid.n[b]
         columns = h.shape[0] / n_ax
-        for a in range(n_ax):
-            h[a * columns + t] = rows[a]
+        cell = mid.offsets[b] + ((rx * m[1] + ry) * m[2] + ivx - mid.lo[b][2]) * m[3] + ivy - mid.lo[b][3]
+        for j in range(run):
+            if ry + j < m[1]:
+                for a in range(n_ax):
+                    h[a * columns + cell + j * m[2] * m[3]] = block[j, a]
 
     @wp.func
-    def longitudinal_mass(h: wp.array(dtype=float), base: int, mid: Sources, b: int, lo: wp.vec4i, n: wp.vec4i,
-                          ix: int, ry: int, ivy: int, sa: int, off: int, w0: float, w1: float) -> float:
-        """The mass h's row starting at `base` (an ax row, plus the vehicle's first mid column)
-        holds for target x = ix from source velocity cell sa (split weights w0, w1 after a
-        shift of off cells); ry: the target's row offset in the mid region."""
-        rx = ix - off - mid.x_start[b, sa]
-        held = w0 + w1 > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]
-        mass = float(0.0)
+    def longitudinal_line(h: wp.array(dtype=float), base: int, mid: Sources, b: int, lo: wp.vec4i, n: wp.vec4i,
+                          ix: int, ry: int, ivy: int, sa: int, off: int, held: bool) -> line_t:
+        """h's row starting at `base` (an ax row, plus the vehicle's first mid column) at mid x =
+        ix - off - 1 + i (i = 0..run) of source velocity cell sa; ry: the target's row offset in
+        the mid region; 0 outside the mid region."""
+        rx = ix - off - 1 - mid.x_start[b, sa]
+        cell = base + ((rx * n[1] + ry) * n[2] + sa - lo[2]) * n[3] + ivy - lo[3]  # h at (rx, ...)
+        stride = n[1] * n[2] * n[3]
+        last = h.shape[0] - 1
+        line = line_t()
         if wp.static(branchless) or held:
-            cell = base + ((rx * n[1] + ry) * n[2] + sa - lo[2]) * n[3] + ivy - lo[3]  # h at (rx, ...)
-            last = h.shape[0] - 1
-            h0 = h[wp.clamp(cell, 0, last)]
-            h1 = h[wp.clamp(cell - n[1] * n[2] * n[3], 0, last)]
-            mass = wp.where(held and rx >= 0 and rx < n[0], h0 * w0, 0.0)
-            mass += wp.where(held and rx >= 1 and rx <= n[0], h1 * w1, 0.0)
-        return mass
+            for i in range(run + 1):
+                value = h[wp.clamp(cell + i * stride, 0, last)]
+                line[i] = wp.where(held and rx + i >= 0 and rx + i < n[0], value, 0.0)
+        return line
+
+    @wp.func
+    def gather(totals: runs_t, line: line_t, w0: float, w1: float) -> runs_t:
+        """Add to each cell j of a run what its two sources on the line hold (weights w0, w1)."""
+        for j in range(run):
+            totals[j] += line[j + 1] * w0 + line[j] * w1
+        return totals
 
     @wp.kernel(module=module)
     def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=float), k: int, src: Sources,
-                     mid: Sources, dst: Sources, vx_moves: wp.array2d(dtype=wp.vec4i),
+                     mid: Sources, dst: Sources, runs: wp.array(dtype=int), vx_moves: wp.array2d(dtype=wp.vec4i),
                      vx_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float),
                      summary: wp.array2d(dtype=wp.float64)):
         """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each
         cell, plus the cell's own mass where it cannot move (z[b, k, its velocity] = 0; added to
-        summary[b, K + k], the stuck mass of step k + 1). Regions are sheared."""
+        summary[b, K + k], the stuck mass of step k + 1). One thread per run of cells along x
+        (runs: the runs' prefix sums over the vehicles). Regions are sheared."""
         t = wp.tid()
-        if not covered(dst, t):
+        if t >= runs[runs.shape[0] - 1]:
             return
-        b = batch_member(dst.offsets, t)
-        ix, iy, ivx, ivy = region_cell(dst, b, t - dst.offsets[b])
-        j = flat(L, ix, iy, ivx, ivy)
-        total = float(0.0)
-        if z[b, k, ivx * L.n[3] + ivy] <= 0.0 and in_row(src, b, 0, ix, ivx) and in_row(src, b, 1, iy, ivy):
-            total = p[b, k, j]
-            if total > 0.0:
-                wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(total))
+        b = batch_member(runs, t)
+        ix, iy, ivx, ivy, rx, _ = run_cell(dst, b, t - runs[b], 0, run)
+        width = dst.n[b][0]
+        totals = runs_t()
+        if z[b, k, ivx * L.n[3] + ivy] <= 0.0:  # cannot move: a cell keeps its own mass
+            for j in range(run):
+                if rx + j < width and in_row(src, b, 0, ix + j, ivx) and in_row(src, b, 1, iy, ivy):
+                    totals[j] = p[b, k, flat(L, ix + j, iy, ivx, ivy)]
+                    if totals[j] > 0.0:
+                        wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(totals[j]))
         first = mid.offsets[b]
         columns = h.shape[0] / n_ax
         lo = mid.lo[b]  # the mid region's bounds (y and vy hold by construction)
@@ -261,10 +325,18 @@ def specialised(n_ax: int, n_ay: int, branchless: bool):
             move = vx_moves[a, ivx]
             share = vx_shares[a, ivx]
             base = a * columns + first
-            total += longitudinal_mass(h, base, mid, b, lo, n, ix, ry, ivy, move[0], move[1], share[0], share[1])
+            sa = move[0]
+            held = share[0] + share[1] > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]
+            totals = gather(totals, longitudinal_line(h, base, mid, b, lo, n, ix, ry, ivy, sa, move[1], held),
+                            share[0], share[1])
             if share[2] + share[3] > 0.0:  # a second source: at the ends of the vx axis only
-                total += longitudinal_mass(h, base, mid, b, lo, n, ix, ry, ivy, move[2], move[3], share[2], share[3])
-        p[b, k + 1, j] = total
+                sa = move[2]
+                held = sa >= lo[2] and sa < lo[2] + n[2]
+                totals = gather(totals, longitudinal_line(h, base, mid, b, lo, n, ix, ry, ivy, sa, move[3], held),
+                                share[2], share[3])
+        for j in range(run):
+            if rx + j < width:
+                p[b, k + 1, flat(L, ix + j, iy, ivx, ivy)] = totals[j]
 
     _SPECIALISED[key] = (normaliser, lateral, longitudinal)
     return _SPECIALISED[key]

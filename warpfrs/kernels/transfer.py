@@ -517,11 +517,16 @@ def collision_sum(L: Lattice, marginal: wp.array2d(dtype=float), ego: wp.array(d
 
 
 @wp.kernel
-def place(p: wp.array(dtype=float), index: wp.array(dtype=int), mass: wp.array(dtype=float)):
-    """p[index[t]] = mass[t]: the initial cells of known states (index < 0: unused slot)."""
+def place(p: wp.array(dtype=float), index: wp.array(dtype=int), mass: wp.array(dtype=float),
+          summary: wp.array(dtype=wp.float64)):
+    """p[index[t]] = mass[t]: the initial cells of known states (index < 0: unused slot); and
+    summary[t] = 0 (the real-time call's read-back, zeroed here rather than in a launch of its
+    own). Launched over the larger of the two."""
     t = wp.tid()
-    if index[t] >= 0:
+    if t < index.shape[0] and index[t] >= 0:
         p[index[t]] = mass[t]
+    if t < summary.shape[0]:
+        summary[t] = wp.float64(0.0)
 
 
 @wp.kernel
