@@ -204,7 +204,8 @@ class Engine:
         joint = wp.zeros(n * n_u, dtype=wp.float32, device=dev)
         wp.launch(self.transfer.place, dim=len(cells), device=dev, inputs=[
             joint, wp.array((cells * n_u + u0).astype(np.int32), dtype=wp.int32, device=dev),
-            wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev)])
+            wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev),
+            wp.empty(0, dtype=wp.float64, device=dev)])  # no summary to zero
         mixed = wp.empty(n * n_u, dtype=wp.float32, device=dev)
         joint_next = wp.empty(n * n_u, dtype=wp.float32, device=dev)
         key = (float(gamma), prio.astype(np.float32).tobytes())
