@@ -176,7 +176,7 @@ def test_moves_may_alternate_between_kernels():
 
 @pytest.mark.parametrize("case", range(6))
 def test_branchless_kernels_on_the_cpu(case):
-    """The GPU form of the factored step (loads masked rather than skipped), with runs of 1 to 3
+    """The GPU form of the factored step (loads masked rather than skipped), with runs of 1 to 4
     cells per thread, run on the CPU so that every CI run checks it against the float64
     reference."""
     from warpfrs.kernels import factored
@@ -186,7 +186,7 @@ def test_branchless_kernels_on_the_cpu(case):
                                                   constrained=case % 4 < 2, initial="state")
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
     steps, modes = problem.model.weights.shape
-    run = 1 + case % 3
+    run = (1, 2, 4)[case % 3]
     realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored", run=run)
     realtime._kernels = factored.specialised(*problem.inputs.shape, branchless=True, run=run)
     got = realtime(problem.model, problem.initial.state, problem.ego_positions)

@@ -32,13 +32,14 @@ MAX_CELLS = 16  # initial cells of a known state (two per axis under the split m
 KERNELS = ("factored", "scatter", "auto")
 RUN_ONE, RUN_MANY = 1, 4  # cells per thread of the factored step, one vehicle / a batch (measured on an H100)
 AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / per region cell (see `_factored_now`)
+CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
+# a mid region's x and vx come from the source region, its y and vy from the target region
+_LATERAL = np.array([0, 1, 0, 1], dtype=bool)
 
 
 def kernels(device: str) -> tuple:
     """The step kernels `RealtimeFRS` runs on `device` ("auto" chooses on the host: CPU only)."""
     return KERNELS if device == "cpu" else KERNELS[:2]
-CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
-_LATERAL = np.array([0, 1, 0, 1], dtype=bool)  # a mid region's y and vy come from the target region, x and vx from the source
 
 
 class RealtimeFRS:

@@ -12,13 +12,14 @@ Per target cell that is 7 x 2 source reads, each spread over the 9 ax rows by on
 shares, then 9 x 2 reads of h, instead of 63 x 4 atomic adds; the result does not depend on
 thread order. It is the same step as `transfer.scatter`; off-grid shares are not tallied (the
 real-time path reads only P_k), stuck mass is. `specialised` builds the step kernels, and the
-normaliser that writes the shares, for one input shape.
+normaliser that writes the shares, for one input shape; a thread computes a run of cells.
 
 Where a velocity lands is a table per (input row, target cell) of its at most two source cells
 and their position shifts (`velocity_sources`), so clamping at the axis ends follows the scatter
 kernel exactly; a position moves by the same whole number of cells plus one fraction for every
 cell of its axis (`landing`).
 """
+import numpy as np
 import warp as wp
 
 from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre, first_source,
@@ -106,19 +107,13 @@ def unforeseen(L: Lattice, p: wp.array3d(dtype=float), z: wp.array2d(dtype=float
                 return
 
 
-
-def admissible_rows(table) -> "np.ndarray":
+def admissible_rows(table: np.ndarray) -> np.ndarray:
     """The admissibility table (n_ax, n_ay, velocity cells) bool as bit rows (n_ay, velocity
     cells) int32: bit a of [ib, v] set where input (a, ib) is admissible in v."""
-    import numpy as np
-
     n_ax = table.shape[0]
     if n_ax > MAX_AX:
         raise ValueError(f"at most {MAX_AX} ax rows fit the bit rows, got {n_ax}")
     return (table.astype(np.int64) << np.arange(n_ax)[:, None, None]).sum(axis=0).astype(np.int32)
-
-
-_SPECIALISED = {}
 
 
 @wp.func
@@ -135,14 +130,15 @@ def run_cell(S: Sources, b: int, t: int, axis: int, run: int):
     return rx + S.x_start[b, ivx], ry + S.y_start[b, ivy], ivx, ivy, rx, ry
 
 
-def run_counts(n, run: int, axis: int):
+def run_counts(n: np.ndarray, run: int, axis: int) -> np.ndarray:
     """Threads per region of the factored step: its cells (n: (..., 4)), in runs of `run` along
     position axis `axis`."""
-    import numpy as np
-
     m = np.array(n)
     m[..., axis] = -(-m[..., axis] // run)
     return np.prod(m, axis=-1)
+
+
+_SPECIALISED = {}
 
 
 def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
