@@ -1,0 +1,63 @@
+"""The bench's headline rows in under a minute of GPU time: the first launch in a fresh process
+(empty and warm kernel cache), the real-time call for one vehicle and for a batch (call and
+graph replay), and the torch CSR peer (values rebuilt each step), all in one process.
+
+    python benchmarks/quick_check.py [--device cuda:0] [--vehicles 64] [--repeat 50]
+"""
+import argparse
+import json
+import statistics
+import tempfile
+
+import numpy as np
+
+from warpfrs.bench import INITIAL_STATE, bench_model, ego_plan, first_launch, timed, torch_peer, transition_triplets
+from warpfrs.constraints import Constraints
+from warpfrs.device import resolve_device
+from warpfrs.engine import Engine
+from warpfrs.grid import Grid, Inputs
+from warpfrs.realtime import RealtimeFRS
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--vehicles", type=int, default=64)
+    ap.add_argument("--repeat", type=int, default=50)
+    args = ap.parse_args()
+    device = resolve_device(args.device)
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        out["first_launch_cold_s"] = first_launch(device, cache)
+        out["first_launch_warm_s"] = first_launch(device, cache)
+    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
+    wp = engine.wp
+    out["device_name"] = wp.get_device(device).name
+    model, ego = bench_model(5), ego_plan(5, 0.4)
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    speeds = np.linspace(22.0, 36.0, args.vehicles)
+    fleet = [(0.0, 0.0, 20.0 + 0.4 * round((v - 20.0) / 0.4), 0.1) for v in speeds]
+    for name, states in (("one", [INITIAL_STATE]), ("batch", fleet)):
+        realtime = RealtimeFRS(engine, 5, batch=len(states))
+        call = lambda: realtime.assess([model] * len(states), states, [ego] * len(states))  # noqa: E731
+        call()  # compiles, and on CUDA captures the graph
+        out[name] = {"vehicles": len(states), "call_ms": statistics.median(timed(call, args.repeat, sync)),
+                     "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
+    import torch
+
+    where = "cuda" if device.startswith("cuda") else "cpu"
+    grid, nvel = engine.grid, engine.grid.vx.n * engine.grid.vy.n
+    q0 = model.box_probabilities(engine.inputs, device).numpy()[0]
+    z0 = (engine.admissible_table() * q0[None, None, :]).sum(axis=2).ravel().astype(np.float32)
+    x = np.random.default_rng(0).random(grid.size).astype(np.float32)
+    step = torch_peer(transition_triplets(engine), grid.size, nvel, where)
+    qt, zt, xt = (torch.as_tensor(v, device=where) for v in (q0, z0, x / x.sum()))
+    step(qt, zt, xt)
+    torch_sync = torch.cuda.synchronize if where == "cuda" else (lambda: None)
+    out["torch_csr_step_ms"] = statistics.median(timed(lambda: step(qt, zt, xt), args.repeat, torch_sync))
+    out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out["one"]["call_ms"]
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
