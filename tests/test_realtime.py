@@ -8,6 +8,7 @@ import reference
 from warpfrs import support
 from warpfrs.constraints import Constraints
 from warpfrs.engine import Engine, Vehicle, _box_args
+from warpfrs.errors import InputError
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import PredictedModel
@@ -193,3 +194,11 @@ def test_branchless_kernels_on_the_cpu(case):
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
     np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
     np.testing.assert_allclose(got, pk_ref, atol=2e-6)
+
+
+def test_a_batch_beyond_32_bit_indexing_is_refused():
+    """The step kernels index p and h in 32 bits: a batch that would overflow them is an input
+    error (before anything is allocated), not a wrong answer."""
+    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
+    with pytest.raises(InputError, match="at most 238 a call"):
+        RealtimeFRS(engine, steps=5, batch=239)

@@ -70,6 +70,10 @@ class RealtimeFRS:
         self.wp = wp
         B, K, n, n_u = batch, steps, engine.grid.size, engine.inputs.size
         nvel = engine.grid.vx.n * engine.grid.vy.n
+        per_vehicle = n * max(K + 1, 2 * engine.inputs.ax.n)  # entries of p, and of h with room to grow
+        if B * per_vehicle >= 2 ** 31:  # the step kernels index p and h in 32 bits
+            raise InputError(f"batch: {B} vehicles exceed the kernels' 32-bit indexing on this grid; "
+                             f"split the batch (at most {(2 ** 31 - 1) // per_vehicle} a call)")
         self._in = _Packed(wp, dev, {
             "weights": (wp.float64, (B * K, modes)), "mean": (wp.float64, (B * K, modes, 2)),
             "std": (wp.float64, (B * K, modes, 2)), "rho": (wp.float64, (B * K, modes)),
