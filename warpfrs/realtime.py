@@ -91,12 +91,11 @@ class RealtimeFRS:
         self._summary_flat = self.summary.reshape((B * 3 * K,))
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
         self._summary = self._summary_host.numpy()
-        self._kernels, self._bits = self._specialised()
         self._p_flat = self.p.reshape((B * (K + 1) * n,))
-        self._c = wp.zeros(B * K * n_u * nvel if self.kernel != "scatter" else 1, dtype=wp.float32,
-                           device=dev)  # the factored step's shares q(u) / Z(v), see `factored.specialised`
-        if self.kernel != "scatter":
+        if self.kernel != "scatter":  # the factored step: its kernels, tables and shares q(u) / Z(v)
+            self._kernels, self._bits = self._specialised()
             self._tables = self._velocity_sources()
+            self._c = wp.zeros(B * K * n_u * nvel, dtype=wp.float32, device=dev)
         if self.kernel != "factored":  # the scatter's off-grid and stuck mass, spread over buckets
             self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
             self.stuck = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
@@ -283,9 +282,11 @@ class RealtimeFRS:
         wp.launch(T.place, dim=max(B * MAX_CELLS, self.summary.size), device=dev,
                   inputs=[self._p_flat, v["cell_index"], v["cell_mass"], self._summary_flat])
         launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
-        normaliser = self._kernels[0]
-        wp.launch(normaliser, dim=(self.z.shape[0], e.inputs.ay.n, self.z.shape[1]), device=dev,
-                  inputs=[self._bits, self.q, self.z, self._c, int(self.kernel != "scatter")])
+        if self.kernel == "scatter":
+            e.normalisers(self.q, self.z)
+        else:  # Z and the factored step's shares
+            wp.launch(self._kernels[0], dim=(self.z.shape[0], e.inputs.ay.n, self.z.shape[1]), device=dev,
+                      inputs=[self._bits, self.q, self.z, self._c])
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
         for k in range(K):

@@ -165,13 +165,12 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
 
     @wp.kernel(module=module)
     def normaliser(bits: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-                   c: wp.array(dtype=float), shares: int):
+                   c: wp.array(dtype=float)):
         """z[r, v] = sum of q[r, u] over the inputs admissible in velocity cell v (bit rows from
         `admissible_rows`), every row r (vehicle b, step k: b K + k) in one launch of (rows,
-        ay rows, velocity cells); and where `shares` is set, c[((r n_ay + ib) n_ax + a) V + v] =
-        q[r, (a, ib)] / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step
-        kernels index flat arrays in 32 bits, which is cheaper than Warp's multi-dimensional
-        indexing)."""
+        ay rows, velocity cells); and the shares c[((r n_ay + ib) n_ax + a) V + v] = q[r, (a, ib)]
+        / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step kernels index flat
+        arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing)."""
         r, ib, v = wp.tid()
         total = float(0.0)
         for jb in range(n_ay):
@@ -180,12 +179,11 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
                 total += wp.where((admitted >> a) & 1 != 0, q[r, a * n_ay + jb], 0.0)
         if ib == 0:
             z[r, v] = total
-        if shares != 0:
-            inverse = wp.where(total > 0.0, 1.0 / wp.where(total > 0.0, total, 1.0), 0.0)
-            admitted = bits[ib, v]
-            for a in range(n_ax):
-                c[((r * n_ay + ib) * n_ax + a) * z.shape[1] + v] = wp.where(
-                    (admitted >> a) & 1 != 0, q[r, a * n_ay + ib] * inverse, 0.0)
+        inverse = wp.where(total > 0.0, 1.0 / wp.where(total > 0.0, total, 1.0), 0.0)
+        admitted = bits[ib, v]
+        for a in range(n_ax):
+            c[((r * n_ay + ib) * n_ax + a) * z.shape[1] + v] = wp.where(
+                (admitted >> a) & 1 != 0, q[r, a * n_ay + ib] * inverse, 0.0)
 
     @wp.func
     def lateral_line(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
