@@ -1,16 +1,15 @@
 """Where the real-time FRS call's time goes (CUDA): per step kernel and batch size, the median call,
 the median graph replay, and the per-kernel device times of calls launched one by one; and the
-launch floor: the replay of a graph of the factored call's shape (its two copies, three memsets and
-7 + 2 K kernel launches) whose kernels do nothing.
+launch floor: the replay of a graph of the factored call's shape (its two copies and 4 + 2 K + 2
+kernel launches: place, box corners, box sums, normaliser, two per step, stuck check, collision)
+whose kernels do nothing.
 
     python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50] [--runs 1 3]
 """
 import argparse
 import statistics
 
-import numpy as np
-
-from warpfrs.bench import INITIAL_STATE, bench_model, ego_plan, timed
+from warpfrs.bench import bench_model, ego_plan, fleet_states, timed
 from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
@@ -28,13 +27,11 @@ def nothing(a: wp.array(dtype=float)):
 def launch_floor(engine: Engine, realtime: RealtimeFRS, repeat: int) -> float:
     """Median replay (ms) of a graph shaped like the factored call, of empty kernels."""
     wp, dev = engine.wp, engine.device
-    scratch = wp.zeros(3, dtype=wp.float32, device=dev)
+    scratch = wp.zeros(1, dtype=wp.float32, device=dev)
 
     def shape():
         realtime._in.upload()
-        for _ in range(3):
-            scratch.zero_()
-        for _ in range(7 + 2 * realtime.steps):
+        for _ in range(6 + 2 * realtime.steps):
             wp.launch(nothing, dim=1, inputs=[scratch], device=dev)
         wp.copy(realtime._summary_host, realtime.summary)
 
@@ -60,8 +57,7 @@ def main() -> None:
     sync = lambda: wp.synchronize_device(device)  # noqa: E731
     rows = []
     for count in args.vehicles:
-        speeds = np.linspace(22.0, 36.0, count) if count > 1 else [INITIAL_STATE[2]]
-        states = [(0.0, 0.0, 20.0 + 0.4 * round((v - 20.0) / 0.4), 0.1) for v in speeds]
+        states = fleet_states(engine.grid, count)
         for kernel, run in [(kernel, run) for kernel in kernels(device)
                             for run in (args.runs if kernel == "factored" else [None])]:
             realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel, **({"run": run} if run else {}))

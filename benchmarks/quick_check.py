@@ -11,7 +11,7 @@ import tempfile
 
 import numpy as np
 
-from warpfrs.bench import INITIAL_STATE, bench_model, ego_plan, first_launch, timed, torch_peer, transition_triplets
+from warpfrs.bench import bench_model, ego_plan, first_launch, fleet_states, time_torch_peer, timed, transition_triplets
 from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
@@ -35,26 +35,17 @@ def main() -> None:
     out["device_name"] = wp.get_device(device).name
     model, ego = bench_model(5), ego_plan(5, 0.4)
     sync = lambda: wp.synchronize_device(device)  # noqa: E731
-    speeds = np.linspace(22.0, 36.0, args.vehicles)
-    fleet = [(0.0, 0.0, 20.0 + 0.4 * round((v - 20.0) / 0.4), 0.1) for v in speeds]
-    for name, states in (("one", [INITIAL_STATE]), ("batch", fleet)):
+    for name, count in (("one", 1), ("batch", args.vehicles)):
+        states = fleet_states(engine.grid, count)
         realtime = RealtimeFRS(engine, 5, batch=len(states))
         call = lambda: realtime.assess([model] * len(states), states, [ego] * len(states))  # noqa: E731
         call()  # compiles, and on CUDA captures the graph
         out[name] = {"vehicles": len(states), "call_ms": statistics.median(timed(call, args.repeat, sync)),
                      "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
-    import torch
-
-    where = "cuda" if device.startswith("cuda") else "cpu"
-    grid, nvel = engine.grid, engine.grid.vx.n * engine.grid.vy.n
     q0 = model.box_probabilities(engine.inputs, device).numpy()[0]
-    z0 = (engine.admissible_table() * q0[None, None, :]).sum(axis=2).ravel().astype(np.float32)
-    x = np.random.default_rng(0).random(grid.size).astype(np.float32)
-    step = torch_peer(transition_triplets(engine), grid.size, nvel, where)
-    qt, zt, xt = (torch.as_tensor(v, device=where) for v in (q0, z0, x / x.sum()))
-    step(qt, zt, xt)
-    torch_sync = torch.cuda.synchronize if where == "cuda" else (lambda: None)
-    out["torch_csr_step_ms"] = statistics.median(timed(lambda: step(qt, zt, xt), args.repeat, torch_sync))
+    x = np.random.default_rng(0).random(engine.grid.size).astype(np.float32)
+    out["torch_csr_step_ms"], _ = time_torch_peer(transition_triplets(engine), engine, q0, x / x.sum(),
+                                                  "cuda" if device.startswith("cuda") else "cpu", args.repeat)
     out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out["one"]["call_ms"]
     print(json.dumps(out, indent=1))
 

@@ -11,7 +11,6 @@ and the paper-literal step (the box integral in every transfer thread). Needs on
 numpy; a peer whose package is missing is skipped.
 """
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -45,6 +44,15 @@ def ego_plan(steps: int, dt: float) -> np.ndarray:
     """An ego 8 m behind in the left lane at 31 m/s (grid frame)."""
     t = dt * np.arange(1, steps + 1)
     return np.stack([-8.0 + 31.0 * t, np.full(steps, 3.75)], axis=1)
+
+
+def fleet_states(grid: Grid, count: int) -> list:
+    """Initial states of `count` vehicles at 22..36 m/s on vx cell centres (a spread of initial
+    cells, hence of regions); one vehicle: INITIAL_STATE."""
+    if count == 1:
+        return [INITIAL_STATE]
+    vx = grid.vx
+    return [(0.0, 0.0, vx.lo + vx.step * round((v - vx.lo) / vx.step), 0.1) for v in np.linspace(22.0, 36.0, count)]
 
 
 def timed(fn, repeat: int, sync) -> list:
@@ -114,6 +122,23 @@ def scipy_peer(t: dict, q_k: np.ndarray, z: np.ndarray, n: int, nvel: int):
 
     values = matrix_values(t, q_k, z, nvel).astype(np.float32)
     return sp.csr_matrix((values, (t["rows"], t["cols"])), shape=(n, n), dtype=np.float32)
+
+
+def peer_normaliser(engine: Engine, q_k: np.ndarray) -> np.ndarray:
+    """Z per velocity cell of one step (box probabilities q_k), on the host, for the peers' matrices."""
+    return (engine.admissible_table() * q_k[None, None, :]).sum(axis=2).ravel().astype(np.float32)
+
+
+def time_torch_peer(t: dict, engine: Engine, q_k: np.ndarray, x: np.ndarray, where: str, repeat: int) -> tuple:
+    """(median ms, result) of the torch CSR step (`torch_peer`) on `where` ("cpu" or "cuda")."""
+    import torch
+
+    grid = engine.grid
+    step = torch_peer(t, grid.size, grid.vx.n * grid.vy.n, where)
+    qt, zt, xt = (torch.as_tensor(v, device=where) for v in (q_k, peer_normaliser(engine, q_k), x))
+    step(qt, zt, xt)
+    sync = torch.cuda.synchronize if where == "cuda" else (lambda: None)
+    return statistics.median(timed(lambda: step(qt, zt, xt), repeat, sync)), step(qt, zt, xt).cpu().numpy()
 
 
 def torch_peer(t: dict, n: int, nvel: int, device: str):
@@ -199,8 +224,7 @@ def run_bench(args) -> int:
               flush=True)
     results["realtime"]["region_states"] = realtime.region_sizes()[0].tolist()
     fleet = RealtimeFRS(engine, steps, batch=args.vehicles)
-    speeds = np.linspace(22.0, 36.0, args.vehicles)  # m/s: a spread of initial cells, hence boxes
-    states = [(0.0, 0.0, grid.vx.lo + grid.vx.step * round((v - grid.vx.lo) / grid.vx.step), 0.1) for v in speeds]
+    states = fleet_states(grid, args.vehicles)
     fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)
     results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.kernel, "frs_ms": statistics.median(
         timed(lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles), max(repeat, 5), sync))}
@@ -218,12 +242,11 @@ def run_bench(args) -> int:
     t = transition_triplets(engine)
     nvel = grid.vx.n * grid.vy.n
     q0 = q.numpy()[0]
-    z0 = (engine.admissible_table() * q0[None, None, :]).sum(axis=2).ravel().astype(np.float32)
     x = dense.numpy()
     check = step_only(engine, "scatter", dense, q[0])().numpy()
     cpu_repeat = min(repeat, 3)  # the CPU peers take 0.1-10 s a call
     if _has("scipy"):
-        a = scipy_peer(t, q0, z0, grid.size, nvel)
+        a = scipy_peer(t, q0, peer_normaliser(engine, q0), grid.size, nvel)
         results["scipy_csr"] = {"nnz": int(a.nnz),
                                 "step_ms": statistics.median(timed(lambda: a @ x, cpu_repeat, lambda: None)),
                                 "max_abs_diff_vs_scatter": float(np.abs(a @ x - check).max())}
@@ -231,14 +254,8 @@ def run_bench(args) -> int:
         import torch
 
         for where in ["cpu"] + (["cuda"] if device.startswith("cuda") and torch.cuda.is_available() else []):
-            step = torch_peer(t, grid.size, nvel, where)
-            qt, zt, xt = (torch.as_tensor(v, device=where) for v in (q0, z0, x))
-            sync_t = torch.cuda.synchronize if where == "cuda" else (lambda: None)
-            step(qt, zt, xt)
-            results[f"torch_csr_{where}"] = {
-                "step_ms": statistics.median(timed(lambda: step(qt, zt, xt), repeat if where == "cuda" else cpu_repeat,
-                                                   sync_t)),
-                "max_abs_diff_vs_scatter": float(np.abs(step(qt, zt, xt).cpu().numpy() - check).max())}
+            ms, y = time_torch_peer(t, engine, q0, x, where, repeat if where == "cuda" else cpu_repeat)
+            results[f"torch_csr_{where}"] = {"step_ms": ms, "max_abs_diff_vs_scatter": float(np.abs(y - check).max())}
     print_table(results)
     if args.json:
         with open(args.json, "w") as fh:
