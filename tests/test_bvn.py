@@ -12,7 +12,7 @@ wp = init_warp()
 
 
 def warp_cdf(h, k, r, device):
-    gl_x, gl_w = bvn.gauss_legendre_20()
+    gl_x, gl_w = bvn.gauss_legendre_genz()
     arrays = [wp.array(np.asarray(v, dtype=np.float64), dtype=wp.float64, device=device)
               for v in (h, k, r, gl_x, gl_w)]
     out = wp.zeros(len(h), dtype=wp.float64, device=device)

@@ -49,7 +49,7 @@ def gauss_legendre(device: str) -> list:
 
     if device not in _GAUSS_LEGENDRE:
         wp = init_warp()
-        _GAUSS_LEGENDRE[device] = [wp.array(v, dtype=wp.float64, device=device) for v in bvn.gauss_legendre_20()]
+        _GAUSS_LEGENDRE[device] = [wp.array(v, dtype=wp.float64, device=device) for v in bvn.gauss_legendre_genz()]
     return _GAUSS_LEGENDRE[device]
 
 

@@ -1,9 +1,9 @@
 """Bivariate normal probabilities in Warp: the CDF and the box integrals of the input model.
 
 The CDF follows Genz's method (Drezner and Wesolowsky's integral over the correlation, evaluated
-with 20-point Gauss-Legendre; for |rho| >= 0.925 the singular part is taken out analytically, as in
-Genz's "Numerical computation of rectangular bivariate and trivariate normal and t probabilities",
-2004). Everything here is float64: the box probabilities must be right to 1e-7 absolute, even for
+with Gauss-Legendre rules of 6, 12 or 20 points as |rho| grows past 0.3 and 0.75; for |rho| >=
+0.925 the singular part is taken out analytically, as in Genz's "Numerical computation of
+rectangular bivariate and trivariate normal and t probabilities", 2004). Everything here is float64: the box probabilities must be right to 1e-7 absolute, even for
 |rho| close to 1 and far tails. Box probabilities take two launches: one CDF per thread for each
 (step, input, maneuver, corner), then one thread per (step, input) sums them (a thread per box
 looping over maneuvers and corners took 0.13 ms on an H100, latency-bound; this spreads it).
@@ -21,10 +21,25 @@ INV_SQRT2 = wp.constant(wp.float64(0.7071067811865476))
 FAR = wp.constant(wp.float64(40.0))
 
 
-def gauss_legendre_20() -> tuple:
-    """The positive half of the 20-point Gauss-Legendre rule on [-1, 1]: (nodes, weights), (10,)."""
-    x, w = np.polynomial.legendre.leggauss(20)
-    return x[10:].copy(), w[10:].copy()
+GENZ_POINTS = (6, 12, 20)  # the rules' points, for |rho| < 0.3, < 0.75, and beyond
+
+
+def gauss_legendre_genz() -> tuple:
+    """The positive halves of the 6-, 12- and 20-point Gauss-Legendre rules on [-1, 1], one after
+    another: (nodes, weights), (3 + 6 + 10,); `bvn_upper` picks one rule by |rho|."""
+    halves = [np.polynomial.legendre.leggauss(n) for n in GENZ_POINTS]
+    return tuple(np.concatenate([part[i][len(part[i]) // 2:] for part in halves]) for i in range(2))
+
+
+@wp.func
+def genz_rule(r: wp.float64):
+    """(first node, nodes) of the half rule `gauss_legendre_genz` holds for correlation r: fewer
+    points where the integrand over the correlation is smooth (Genz's choice, accurate to ~1e-15)."""
+    if wp.abs(r) < wp.float64(0.3):
+        return 0, 3
+    if wp.abs(r) < wp.float64(0.75):
+        return 3, 6
+    return 9, 10
 
 
 @wp.func
@@ -45,7 +60,8 @@ def bvn_upper(h: wp.float64, k: wp.float64, r: wp.float64,
         hs = (h * h + k * k) * half
         asr = wp.asin(r) * half
         total = wp.float64(0.0)
-        for i in range(10):
+        first, nodes = genz_rule(r)
+        for i in range(first, first + nodes):
             for sign in range(2):
                 sn = wp.sin(asr * (one + (wp.float64(2 * sign) - one) * gl_x[i]))
                 total += gl_w[i] * wp.exp((sn * hk - hs) / (one - sn * sn))
@@ -71,7 +87,7 @@ def bvn_upper(h: wp.float64, k: wp.float64, r: wp.float64,
                 one - c * bs * (one - d * bs) / wp.float64(3.0))
         a = a * half
         total = wp.float64(0.0)
-        for i in range(10):
+        for i in range(9, 19):  # the 20-point rule
             for sign in range(2):
                 xs = a * (one + (wp.float64(2 * sign) - one) * gl_x[i])
                 xs = xs * xs
