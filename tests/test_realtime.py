@@ -39,9 +39,9 @@ def test_matches_propagate_over_repeated_calls(device, form):
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     realtime = RealtimeFRS(engine, steps=4, kernel=kernel, boxes=boxes)
     rng = np.random.default_rng(11)
-    for call in range(4):  # new mixtures, states and plans each call; two calls share a graph
+    for call in range(5):  # new mixtures each call; the state repeats (staged regions reused), changes, comes back
         model = random_cases.random_model(rng, 4, 3)
-        state = [0.0, 0.0, 25.2, 0.1] if call < 2 else [rng.uniform(0, 1), rng.uniform(-0.5, 0.5),
+        state = [0.0, 0.0, 25.2, 0.1] if call in (0, 1, 4) else [rng.uniform(0, 1), rng.uniform(-0.5, 0.5),
                                                          rng.uniform(22, 30), rng.uniform(-0.5, 0.5)]
         ego = np.stack([rng.uniform(5, 40, 4), rng.uniform(-2, 2, 4)], axis=1)
         expected = propagate(model, Initial(state=state), ego, engine=engine).collision_step
