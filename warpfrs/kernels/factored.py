@@ -152,7 +152,10 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
     source of a velocity cell, which the axis ends alone have, is a branch), so a thread issues
     the loads of all its rows together: on a GPU a thread's chain of dependent loads and its
     instruction count, not its arithmetic, set a step's time. On a CPU, where skipped work is
-    saved time, sources without mass branch past their loads."""
+    saved time, sources without mass branch past their loads. With runs of one cell (one vehicle,
+    latency-bound) `lateral` takes the second sources after its row loop, which then has no
+    branch at all; with longer runs (a batch, throughput-bound) that form measured slower, and so
+    did it in `longitudinal` for both (benchmarks/RESULTS.md, item 22)."""
     key = (n_ax, n_ay, branchless, run)
     if key in _SPECIALISED:
         return _SPECIALISED[key]
@@ -223,6 +226,17 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
                     block[j] = block[j] + share_row(c, i, stride) * mass
         return block
 
+    @wp.func
+    def second_source(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
+                      plane: int, top: int, iy: int, move: wp.vec4i, share: wp.vec4, c: wp.array(dtype=float),
+                      shares: int, block: block_t) -> block_t:
+        """`block` plus what an ay row's second source (move[2], at the ends of the vy axis only)
+        sends; shares: c's index of that row's first ax row at vy = 0."""
+        sb = move[2]
+        held = sb >= lo[3] and sb < lo[3] + n[3]
+        line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[3], held)
+        return spread(block, line, share[2], share[3], c, shares + sb, plane)
+
     @wp.kernel(module=module)
     def lateral(L: Lattice, p: wp.array(dtype=float), c: wp.array(dtype=float), k: int, steps: int,
                 src: Sources, mid: Sources, runs: wp.array(dtype=int), vy_moves: wp.array2d(dtype=wp.vec4i),
@@ -244,6 +258,7 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         shares = (b * steps + k) * n_ay * n_ax * plane + ivx * L.n[3]  # c at (ib = 0, a = 0, vy = 0) of this vx
         top = L.n[1] - 1
         block = block_t()
+        second = int(0)  # runs of one cell: bit ib set where ay row ib has a second source
         for ib in range(n_ay):
             move = vy_moves[ib, ivy]
             share = vy_shares[ib, ivy]
@@ -251,11 +266,18 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
             held = share[0] + share[1] > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]
             line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[1], held)
             block = spread(block, line, share[0], share[1], c, shares + ib * n_ax * plane + sb, plane)
-            if share[2] + share[3] > 0.0:  # a second source: at the ends of the vy axis only
-                sb = move[2]
-                held = sb >= lo[3] and sb < lo[3] + n[3]
-                line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[3], held)
-                block = spread(block, line, share[2], share[3], c, shares + ib * n_ax * plane + sb, plane)
+            if wp.static(run == 1):  # no branch in the loop: the loads of all rows issue together
+                second |= wp.where(share[2] + share[3] > 0.0, 1 << ib, 0)
+            else:
+                if share[2] + share[3] > 0.0:
+                    block = second_source(p, src, b, lo, n, row, plane, top, iy, move, share, c,
+                                          shares + ib * n_ax * plane, block)
+        if wp.static(run == 1):
+            if second != 0:
+                for ib in range(n_ay):
+                    if (second >> ib) & 1 != 0:
+                        block = second_source(p, src, b, lo, n, row, plane, top, iy, vy_moves[ib, ivy],
+                                              vy_shares[ib, ivy], c, shares + ib * n_ax * plane, block)
         m = mid.n[b]
         columns = h.shape[0] / n_ax
         cell = mid.offsets[b] + ((rx * m[1] + ry) * m[2] + ivx - mid.lo[b][2]) * m[3] + ivy - mid.lo[b][3]
