@@ -1,10 +1,13 @@
 """Where the real-time FRS call's time goes (CUDA): per step kernel and batch size, the median call,
-the median graph replay, and the per-kernel device times of calls launched one by one; and the
-launch floor: the replay of a graph of the factored call's shape (its two copies and 4 + 2 K + 2
-kernel launches: place, box corners, box sums, normaliser, two per step, stuck check, collision)
-whose kernels do nothing.
+the median graph replay, and the per-kernel device times of calls launched one by one; the
+critical path of the factored call's graph (`--leave-out`: its replay with each family of
+kernels left out, so the difference is what that family adds to a replay; the results of such a
+graph are meaningless, only its time counts); and the launch floor: the replay of a graph of the
+factored call's shape (its two copies and 4 + 2 K + 2 kernel launches: place, box corners, box
+sums, normaliser, two per step, stuck check, collision) whose kernels do nothing.
 
     python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50] [--runs 1 3]
+                                          [--leave-out]
 """
 import argparse
 import statistics
@@ -42,6 +45,40 @@ def launch_floor(engine: Engine, realtime: RealtimeFRS, repeat: int) -> float:
                                    lambda: wp.synchronize_device(dev)))
 
 
+# kernel families of the factored call, by substrings of their keys
+FAMILIES = {"box corners": ["box_corners"], "box sums": ["box_probabilities"], "normaliser": ["normaliser"],
+            "lateral": ["lateral"], "longitudinal": ["longitudinal"], "place, stuck check, collision":
+            ["place", "unforeseen", "collision"], "all kernels (copies only)": [""]}
+
+
+def replay_without(realtime: RealtimeFRS, left_out: list, repeat: int) -> float:
+    """Median replay (ms) of the call's graph captured with the kernels whose keys contain one of
+    `left_out` not launched."""
+    launch = wp.launch
+
+    def some(kernel, *args, **kwargs):
+        if not any(part in kernel.key for part in left_out):
+            launch(kernel, *args, **kwargs)
+
+    dev = realtime.engine.device
+    wp.launch = some
+    try:
+        with wp.ScopedCapture(device=dev) as capture:
+            realtime._launch()
+    finally:
+        wp.launch = launch
+    return statistics.median(timed(lambda: wp.capture_launch(capture.graph), repeat,
+                                   lambda: wp.synchronize_device(dev)))
+
+
+def critical_path(realtime: RealtimeFRS, repeat: int) -> None:
+    """Print what each kernel family adds to the replay of the call's graph."""
+    full = replay_without(realtime, [], repeat)
+    print(f"graph replay {full:.4f} ms; left out:")
+    for family, parts in FAMILIES.items():
+        print(f"  {family:<30} {full - replay_without(realtime, parts, repeat):+.4f} ms")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cuda:0")
@@ -49,6 +86,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=50)
     ap.add_argument("--runs", type=int, nargs="+", default=[None],
                     help="cells per thread of the factored step to compare (default: RealtimeFRS's choice)")
+    ap.add_argument("--leave-out", action="store_true",
+                    help="also time the factored call's graph with each family of kernels left out")
     args = ap.parse_args()
     device = resolve_device(args.device)
     engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
@@ -72,6 +111,8 @@ def main() -> None:
                 realtime._launch()
             sync()
             wp.timing_print(wp.timing_end())
+            if args.leave_out and kernel.startswith("factored") and device.startswith("cuda"):
+                critical_path(realtime, args.repeat)
     if device.startswith("cuda"):
         floor = launch_floor(engine, realtime, args.repeat)
         print(f"\n{wp.get_device(device).name}: launch floor (empty kernels, same graph shape) {floor:.3f} ms")
