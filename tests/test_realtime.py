@@ -39,7 +39,7 @@ def test_matches_propagate_over_repeated_calls(device, form):
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     realtime = RealtimeFRS(engine, steps=4, kernel=kernel, boxes=boxes)
     rng = np.random.default_rng(11)
-    for call in range(5):  # new mixtures each call; the state repeats (staged regions reused), changes, comes back
+    for call in range(5):  # new mixtures each call; the state repeats (staged regions reused), moves, comes back
         model = random_cases.random_model(rng, 4, 3)
         state = [0.0, 0.0, 25.2, 0.1] if call in (0, 1, 4) else [rng.uniform(0, 1), rng.uniform(-0.5, 0.5),
                                                          rng.uniform(22, 30), rng.uniform(-0.5, 0.5)]

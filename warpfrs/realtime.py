@@ -137,9 +137,9 @@ class RealtimeFRS:
         first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
                                 np.where(live, index, -1).max(axis=1)], axis=1)   # (count, 8)
         if first.tobytes() != self._staged_boxes:  # else the packed inputs hold this call's regions already
-            self._staged_boxes = first.tobytes()
             self._plan = self._plans.get(first)
             self._plan_sizes = self._stage_regions(*self._plan)
+            self._staged_boxes = first.tobytes()
         plan, sizes = self._plan, self._plan_sizes
         if self._capacity is None or np.any(sizes > self._capacity):
             grown = sizes if self._capacity is None else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64))

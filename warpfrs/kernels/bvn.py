@@ -3,8 +3,9 @@
 The CDF follows Genz's method (Drezner and Wesolowsky's integral over the correlation, evaluated
 with Gauss-Legendre rules of 6, 12 or 20 points as |rho| grows past 0.3 and 0.75; for |rho| >=
 0.925 the singular part is taken out analytically, as in Genz's "Numerical computation of
-rectangular bivariate and trivariate normal and t probabilities", 2004). Everything here is float64: the box probabilities must be right to 1e-7 absolute, even for
-|rho| close to 1 and far tails. Box probabilities take two launches: one CDF per thread for each
+rectangular bivariate and trivariate normal and t probabilities", 2004). Everything here is
+float64: the box probabilities must be right to 1e-7 absolute, even for |rho| close to 1 and far
+tails. Box probabilities take two launches: one CDF per thread for each
 (step, input, maneuver, corner), then one thread per (step, input) sums them (a thread per box
 looping over maneuvers and corners took 0.13 ms on an H100, latency-bound; this spreads it).
 The module holds only these small kernels so that it compiles fast.
