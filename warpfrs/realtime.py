@@ -106,7 +106,7 @@ class RealtimeFRS:
         self._capacity = None  # threads per launch the current graph (or plan) was sized for
         self._h = None  # the factored kernel's intermediate, sized with the capacity
         self._graph = None
-        self._staged_boxes = None  # the initial boxes whose regions are staged (bytes of `first`, see `assess`)
+        self._staged = (None, None, None)  # initial boxes (bytes of `first`), their plan and launch sizes, as staged
 
     def __call__(self, model: PredictedModel, state, ego_positions) -> np.ndarray:
         """P_k (K,) float64 of one vehicle at `state` (x, y, vx, vy) following `model`, against the
@@ -136,11 +136,10 @@ class RealtimeFRS:
         live = weight[..., None] > 0
         first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
                                 np.where(live, index, -1).max(axis=1)], axis=1)   # (count, 8)
-        if first.tobytes() != self._staged_boxes:  # else the packed inputs hold this call's regions already
-            self._plan = self._plans.get(first)
-            self._plan_sizes = self._stage_regions(*self._plan)
-            self._staged_boxes = first.tobytes()
-        plan, sizes = self._plan, self._plan_sizes
+        if first.tobytes() != self._staged[0]:  # else the packed inputs hold this call's regions already
+            plan = self._plans.get(first)
+            self._staged = (first.tobytes(), plan, self._stage_regions(*plan))
+        _, plan, sizes = self._staged
         if self._capacity is None or np.any(sizes > self._capacity):
             grown = sizes if self._capacity is None else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64))
             self._resize(grown)
