@@ -1,5 +1,6 @@
 """The real-time path (preallocated buffers, CUDA graphs where present) gives the engine's answer,
-with either step kernel and either launch form of the scatter kernel."""
+with either step kernel, either launch form of the scatter kernel, and the factored kernel with
+its first moves scattered."""
 import numpy as np
 import pytest
 
@@ -15,18 +16,20 @@ from warpfrs.models import PredictedModel
 from warpfrs.propagate import propagate
 from warpfrs.realtime import RealtimeFRS
 
-# (kernel, boxes): the scatter kernel over the states with mass and over support regions (its CUDA
-# launch), the factored kernel (always over regions), and the CPU's per-move choice between them
-FORMS = [("scatter", False), ("scatter", True), ("factored", None), ("auto", None)]
+# RealtimeFRS arguments: the scatter kernel over the states with mass and over support regions (its
+# CUDA launch), the factored kernel (always over regions) alone and with its first two moves
+# scattered (its CUDA default for one vehicle), and the CPU's per-move choice between them
+FORMS = [{"kernel": "scatter", "boxes": False}, {"kernel": "scatter", "boxes": True},
+         {"kernel": "factored", "scatter_moves": 0}, {"kernel": "factored", "scatter_moves": 2}, {"kernel": "auto"}]
 
 
 def forms(device):
-    return [(kernel, boxes) for kernel, boxes in FORMS if kernel != "auto" or device == "cpu"]
+    return [form for form in FORMS if form["kernel"] != "auto" or device == "cpu"]
 
 
-@pytest.fixture(params=FORMS, ids=[f"{kernel}-{boxes}" for kernel, boxes in FORMS])
+@pytest.fixture(params=FORMS, ids=["-".join(f"{key}={value}" for key, value in form.items()) for form in FORMS])
 def form(request, device):
-    """(kernel, boxes) of one form that runs on `device`."""
+    """RealtimeFRS arguments of one form that runs on `device`."""
     if request.param not in forms(device):
         pytest.skip("the per-move choice runs on the CPU only")
     return request.param
@@ -34,10 +37,9 @@ def form(request, device):
 
 def test_matches_propagate_over_repeated_calls(device, form):
     """Each form over calls that reuse and outgrow the launch sizes."""
-    kernel, boxes = form
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
-    realtime = RealtimeFRS(engine, steps=4, kernel=kernel, boxes=boxes)
+    realtime = RealtimeFRS(engine, steps=4, **form)
     rng = np.random.default_rng(11)
     for call in range(5):  # new mixtures each call; the state repeats (staged regions reused), moves, comes back
         model = random_cases.random_model(rng, 4, 3)
@@ -52,7 +54,6 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, form):
     """All admissible inputs of the start cell have q = 0 (the mixture sits far above the top box
     and the top box would leave the vx axis), so its mass stays: the shortcut's boxes, which move
     forward, would lose it; the call must notice and give the exact answer."""
-    kernel, boxes = form
     grid = Grid(Axis(0, 30, 1, "x"), Axis(-1, 1, 1, "y"), Axis(4, 6, 1, "vx"), Axis(-0.2, 0.2, 0.2, "vy"))
     inputs = Inputs(Axis(-1, 1, 1, "ax"), Axis(-0.5, 0.5, 0.5, "ay"))
     engine = Engine(grid, inputs, Constraints.none(), 0.6, "nearest", device)
@@ -61,13 +62,12 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, form):
     ego = np.array([[2.0, 0.0], [2.0, 0.0]])
     expected = propagate(model, Initial(state=state), ego, engine=engine)
     assert expected.stuck[1] > 0.99
-    realtime = RealtimeFRS(engine, steps=2, modes=1, kernel=kernel, boxes=boxes)
+    realtime = RealtimeFRS(engine, steps=2, modes=1, **form)
     np.testing.assert_allclose(realtime(model, state, ego), expected.collision_step, atol=1e-6)
     assert expected.collision_step[0] > 0.99
 
 
 def test_batch_matches_one_vehicle_at_a_time(device, form):
-    kernel, boxes = form
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
     rng = np.random.default_rng(12)
@@ -75,7 +75,7 @@ def test_batch_matches_one_vehicle_at_a_time(device, form):
     states = [[rng.uniform(0, 1), rng.uniform(-0.5, 0.5), rng.uniform(22, 30), rng.uniform(-0.5, 0.5)]
               for _ in range(3)]
     plans = [np.stack([rng.uniform(5, 40, 3), rng.uniform(-2, 2, 3)], axis=1) for _ in range(3)]
-    realtime = RealtimeFRS(engine, steps=3, batch=4, kernel=kernel, boxes=boxes)
+    realtime = RealtimeFRS(engine, steps=3, batch=4, **form)
     got = realtime.assess(models, states, plans)  # three of the four slots
     for b in range(3):
         expected = propagate(models[b], Initial(state=states[b]), plans[b], engine=engine).collision_step
@@ -134,24 +134,25 @@ def test_start_below_the_lowest_velocity_cell(device):
     plan = np.array([[8.0, 0.5], [16.0, 0.5], [24.0, 0.5]])
     expected = propagate(model, Initial(state=state), plan, engine=engine).collision_step
     assert expected.max() > 0.05
-    for kernel, boxes in forms(device):
-        got = RealtimeFRS(engine, steps=3, kernel=kernel, boxes=boxes)(model, state, plan)
+    for form in forms(device):
+        got = RealtimeFRS(engine, steps=3, **form)(model, state, plan)
         np.testing.assert_allclose(got, expected, atol=2e-6)
 
 
 @pytest.mark.parametrize("case", range(12))
 def test_every_form_matches_reference(device, case):
-    """Each real-time form (the factored step's two gathers, the scatter over sheared regions and
-    over the states with mass) against the float64 reference on random grids, where velocities
-    land between cells, both mappings, constraints on and off."""
+    """Each real-time form (the factored step's two gathers, alone and after scattered first
+    moves, the scatter over sheared regions and over the states with mass) against the float64
+    reference on random grids, where velocities land between cells, both mappings, constraints
+    on and off."""
     rng = np.random.default_rng(3000 + case)
     problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping=["split", "nearest"][case % 2],
                                                   constrained=case % 4 < 2, initial="state")
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, device)
     steps, modes = problem.model.weights.shape
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
-    for kernel, boxes in forms(device):
-        realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel=kernel, boxes=boxes)
+    for form in forms(device):
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, **form)
         got = realtime(problem.model, problem.initial.state, problem.ego_positions)
         p = realtime.p.numpy()[0]  # a first call: p holds nothing outside this call's regions
         np.testing.assert_allclose(p, p_ref, atol=2e-6)

@@ -31,6 +31,7 @@ from warpfrs.models import PredictedModel, launch_box_probabilities
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter", "auto")
 RUN_ONE, RUN_MANY = 1, 4  # cells per thread of the factored step, one vehicle / a batch (measured on an H100)
+SCATTER_ONE, SCATTER_MANY = 2, 1  # first moves that the factored kernel leaves to atomics on CUDA (measured on an H100)
 AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / per region cell (see `_factored_now`)
 CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
 # a mid region's x and vx come from the source region, its y and vy from the target region
@@ -46,13 +47,17 @@ class RealtimeFRS:
     """FRS + collision probability of up to `batch` vehicles per call, preallocated, graphed on CUDA."""
 
     def __init__(self, engine: Engine, steps: int, modes: int = 3, batch: int = 1, vehicle: Vehicle = None,
-                 ego: Vehicle = None, kernel: str = None, boxes: bool = None, run: int = None):
+                 ego: Vehicle = None, kernel: str = None, boxes: bool = None, run: int = None,
+                 scatter_moves: int = None):
         """kernel: "factored" (the default on CUDA), "scatter", or "auto" (the default on the CPU:
         per move, the scatter over the states with mass when they are few, else factored).
         boxes: let the scatter kernel walk the launch regions (its CUDA launch, the default there)
         rather than the states with mass; the tests use it to run that launch on the CPU.
         run: cells per thread of the factored step (see `factored.specialised`); by default
-        `RUN_ONE` for one vehicle, `RUN_MANY` for a batch."""
+        `RUN_ONE` for one vehicle, `RUN_MANY` for a batch. scatter_moves: how many first moves the
+        factored kernel runs as one thread per transfer with atomics (`transfer.scatter_region`),
+        one launch instead of two where the regions are still small; by default on CUDA
+        `SCATTER_ONE` for one vehicle, `SCATTER_MANY` for a batch, none on the CPU."""
         on_cpu = engine.device == "cpu"
         self.kernel = kernel or ("auto" if on_cpu else "factored")
         if self.kernel not in KERNELS:
@@ -61,6 +66,9 @@ class RealtimeFRS:
             raise InputError("kernel: 'auto' chooses each step on the host, so it runs on the CPU only")
         self.engine, self.steps, self.modes, self.batch = engine, steps, modes, batch
         self.run = run or (RUN_ONE if batch == 1 else RUN_MANY)
+        if scatter_moves is None:
+            scatter_moves = 0 if on_cpu else SCATTER_ONE if batch == 1 else SCATTER_MANY
+        self.scatter_moves = min(scatter_moves, steps) if self.kernel == "factored" else 0
         self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
         vehicle, ego = self.vehicle, self.ego_size
@@ -287,9 +295,10 @@ class RealtimeFRS:
         launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
         if self.kernel == "scatter":
             e.normalisers(self.q, self.z)
-        else:  # Z and the factored step's shares
+        else:  # Z and the factored step's shares (and the first scatter move's target cleared)
             wp.launch(self._kernels[0], dim=(self.z.shape[0], e.inputs.ay.n, self.z.shape[1]), device=dev,
-                      inputs=[self._bits, self.q, self.z, self._c])
+                      inputs=[self._bits, self.q, self.z, self._c, L, self.p, self._sources(1),
+                              1 if self.scatter_moves else -1])
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
         for k in range(K):
@@ -310,7 +319,7 @@ class RealtimeFRS:
         on the CPU: the scatter ~4.9 us per state with mass, the factored step ~0.17 us per cell
         of its mid and target regions; a narrow mixture keeps the support far inside the region."""
         if self.kernel != "auto":
-            return self.kernel == "factored"
+            return self.kernel == "factored" and k >= self.scatter_moves
         live = np.count_nonzero(self.p.numpy()[:, k])
         cells = int(self._in.host["mid_offsets"][k, -1] + self._in.host["offsets"][k + 1, -1])
         return live * AUTO_SCATTER_US >= cells * AUTO_FACTORED_US
@@ -337,7 +346,15 @@ class RealtimeFRS:
 
     def _scatter_step(self, k: int, q, z) -> None:
         e, wp = self.engine, self.wp
-        if not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
+        if self.kernel == "factored":  # one of its first moves: onto a region cleared beforehand
+            then = k + 2 if k + 1 < self.scatter_moves else -1  # the next such move's target
+            rows = self._sizes("cells", k)  # enough threads to clear that target in one pass, too
+            if then > 0:
+                rows = max(rows, -(-self._sizes("cells", then) // e.inputs.size))
+            wp.launch(e.transfer.scatter_region, dim=(rows, e.inputs.size), device=e.device,
+                      inputs=[e.lattice, self.p, q, z, k, self._sources(k), self._sources(max(then, 0)), then, rows,
+                              self.summary])
+        elif not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
             e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
         else:
             wp.launch(e.transfer.scatter, dim=(self._sizes("cells", k), e.inputs.size), device=e.device,

@@ -22,8 +22,8 @@ cell of its axis (`landing`).
 import numpy as np
 import warp as wp
 
-from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre, first_source,
-                                      flat, in_row, snapped, sped, velocity_rows)
+from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre,
+                                      clear_region, first_source, flat, in_row, snapped, sped, velocity_rows)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -168,13 +168,18 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
 
     @wp.kernel(module=module)
     def normaliser(bits: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
-                   c: wp.array(dtype=float)):
+                   c: wp.array(dtype=float), L: Lattice, p: wp.array3d(dtype=float), clear: Sources,
+                   clear_step: int):
         """z[r, v] = sum of q[r, u] over the inputs admissible in velocity cell v (bit rows from
         `admissible_rows`), every row r (vehicle b, step k: b K + k) in one launch of (rows,
         ay rows, velocity cells); and the shares c[((r n_ay + ib) n_ax + a) V + v] = q[r, (a, ib)]
         / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step kernels index flat
-        arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing)."""
+        arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing). On the side it
+        zeroes p[b, clear_step] over the regions `clear` when the first move scatters onto them
+        (`transfer.scatter_region`; clear_step < 0: it does not)."""
         r, ib, v = wp.tid()
+        if clear_step >= 0:
+            clear_region(L, p, clear, clear_step, (r * n_ay + ib) * z.shape[1] + v, z.shape[0] * n_ay * z.shape[1])
         total = float(0.0)
         for jb in range(n_ay):
             admitted = bits[jb, v]

@@ -306,8 +306,8 @@ def pick(t: Targets, axis: int, second: int):
 def deposit(L: Lattice, t: Targets, mass: float, dest: wp.array(dtype=float), stride: int, offset: int,
             outside: wp.array2d(dtype=wp.float64), k: int, bucket: int):
     """Add `mass` over a transfer's landing cells: cell j gets its weight at dest[j * stride +
-    offset]; shares off the grid go to outside[k, bucket]. Zero weights are pruned axis by axis
-    (on the paper grid only 4 of the 16 corners carry weight)."""
+    offset]; shares off the grid go to outside[k, bucket] (k < 0: they are not tallied). Zero
+    weights are pruned axis by axis (on the paper grid only 4 of the 16 corners carry weight)."""
     for cx in range(2):
         jx, wx = pick(t, 0, cx)
         if wx > 0.0:
@@ -315,7 +315,8 @@ def deposit(L: Lattice, t: Targets, mass: float, dest: wp.array(dtype=float), st
                 jy, wy = pick(t, 1, cy)
                 if wy > 0.0:
                     if jx < 0 or jx >= L.n[0] or jy < 0 or jy >= L.n[1]:
-                        wp.atomic_add(outside, k, bucket, wp.float64(mass * wx * wy))
+                        if k >= 0:
+                            wp.atomic_add(outside, k, bucket, wp.float64(mass * wx * wy))
                     else:
                         for ca in range(2):
                             ja, wa = pick(t, 2, ca)
@@ -348,6 +349,20 @@ def admissibility(L: Lattice, table: wp.array3d(dtype=wp.int32)):
 
 
 @wp.func
+def send(L: Lattice, ix: int, iy: int, ivx: int, ivy: int, u: int, share: float, p_next: wp.array(dtype=float),
+         outside: wp.array2d(dtype=wp.float64), k: int, bucket: int):
+    """Input u's share of state (ix, iy, ivx, ivy) to its landing cells, where u is admissible
+    (`deposit`: k < 0 leaves off-grid shares untallied)."""
+    vx = centre(L, 2, ivx)
+    vy = centre(L, 3, ivy)
+    ax, ay = input_accel(L, u)
+    if not admissible(L, vx, vy, ax, ay):
+        return
+    if share > 0.0:
+        deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), share, p_next, 1, 0, outside, k, bucket)
+
+
+@wp.func
 def transfer(L: Lattice, i: int, ix: int, iy: int, ivx: int, ivy: int, u: int, p: wp.array(dtype=float),
              qu: float, z: wp.array(dtype=float), p_next: wp.array(dtype=float),
              outside: wp.array2d(dtype=wp.float64), stuck: wp.array2d(dtype=wp.float64), k: int):
@@ -367,14 +382,7 @@ def transfer(L: Lattice, i: int, ix: int, iy: int, ivx: int, ivy: int, u: int, p
             wp.atomic_add(p_next, i, mass)
             wp.atomic_add(stuck, k, bucket, wp.float64(mass))
         return
-    vx = centre(L, 2, ivx)
-    vy = centre(L, 3, ivy)
-    ax, ay = input_accel(L, u)
-    if not admissible(L, vx, vy, ax, ay):
-        return
-    share = mass * qu / zi
-    if share > 0.0:
-        deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), share, p_next, 1, 0, outside, k, bucket)
+    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p_next, outside, k, bucket)
 
 
 @wp.kernel
@@ -388,6 +396,43 @@ def scatter(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), 
     if covered(S, t):
         b, ix, iy, ivx, ivy, i = source(L, S, t)
         transfer(L, i, ix, iy, ivx, ivy, u, p[b, k], q[b, k, u], z[b, k], p[b, k + 1], outside[b], stuck[b], k + 1)
+
+
+@wp.func
+def clear_region(L: Lattice, p: wp.array3d(dtype=float), S: Sources, step: int, first: int, stride: int):
+    """p[b, step] = 0 over every vehicle b's region S, its cells first, first + stride, ... (a
+    side job of a launch that runs before a scatter onto that region)."""
+    for t in range(first, S.offsets[S.offsets.shape[0] - 1], stride):
+        b, ix, iy, ivx, ivy, i = source(L, S, t)
+        p[b, step, i] = 0.0
+
+
+@wp.kernel
+def scatter_region(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), z: wp.array3d(dtype=float),
+                   k: int, S: Sources, clear: Sources, clear_step: int, threads: int,
+                   summary: wp.array2d(dtype=wp.float64)):
+    """Move k of the real-time call as `scatter` does it, one thread per transfer (t, u) from
+    step k's regions S, for the moves whose few sources make two gathers slower than atomics.
+    p[b, k + 1] must be zero over the cells the move reaches; stuck mass also goes to
+    summary[b, K + k], as in the factored step; off-grid mass is not tallied. On the side the
+    threads zero p[b, clear_step] over the regions `clear`, the next such move's target
+    (clear_step < 0: none; threads: the launch's first dimension)."""
+    t, u = wp.tid()
+    if clear_step >= 0:
+        clear_region(L, p, clear, clear_step, t * q.shape[2] + u, threads * q.shape[2])
+    if not covered(S, t):
+        return
+    b, ix, iy, ivx, ivy, i = source(L, S, t)
+    mass = p[b, k, i]
+    if mass == 0.0:
+        return
+    zi = z[b, k, ivx * L.n[3] + ivy]
+    if zi <= 0.0:
+        if u == 0:
+            wp.atomic_add(p, b, k + 1, i, mass)
+            wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(mass))
+        return
+    send(L, ix, iy, ivx, ivy, u, mass * q[b, k, u] / zi, p[b, k + 1], summary, -1, 0)
 
 
 @wp.func
