@@ -2,9 +2,9 @@
 the median graph replay, and the per-kernel device times of calls launched one by one; the
 critical path of the factored call's graph (`--leave-out`: its replay with each family of
 kernels left out, so the difference is what that family adds to a replay; the results of such a
-graph are meaningless, only its time counts); and the launch floor: the replay of a graph of the
-factored call's shape (its two copies and 4 + 2 K + 2 kernel launches: place, box corners, box
-sums, normaliser, two per step, stuck check, collision) whose kernels do nothing.
+graph are meaningless, only its time counts); and the launch floor: the replay of the last
+call's graph with each of its kernels replaced by one that does nothing (the read-back copy
+stays).
 
     python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50] [--runs 1 3]
                                           [--leave-out]
@@ -27,41 +27,38 @@ def nothing(a: wp.array(dtype=float)):
     pass
 
 
-def launch_floor(engine: Engine, realtime: RealtimeFRS, repeat: int) -> float:
-    """Median replay (ms) of a graph shaped like the factored call, of empty kernels."""
-    wp, dev = engine.wp, engine.device
+def launch_floor(realtime: RealtimeFRS, repeat: int) -> float:
+    """Median replay (ms) of the call's graph with an empty kernel in place of each of its kernels."""
+    dev = realtime.engine.device
     scratch = wp.zeros(1, dtype=wp.float32, device=dev)
-
-    def shape():
-        realtime._in.upload()
-        for _ in range(6 + 2 * realtime.steps):
-            wp.launch(nothing, dim=1, inputs=[scratch], device=dev)
-        wp.copy(realtime._summary_host, realtime.summary)
-
-    shape()
-    with wp.ScopedCapture(device=dev) as capture:
-        shape()
-    return statistics.median(timed(lambda: wp.capture_launch(capture.graph), repeat,
-                                   lambda: wp.synchronize_device(dev)))
+    wp.launch(nothing, dim=1, inputs=[scratch], device=dev)  # loaded before the capture
+    return replay_with(realtime, lambda launch, kernel, *args, **kwargs: launch(nothing, dim=1, inputs=[scratch],
+                                                                                  device=dev), repeat)
 
 
 # kernel families of the factored call, by substrings of their keys
 FAMILIES = {"box corners": ["box_corners"], "box sums": ["box_probabilities"], "normaliser": ["normaliser"],
-            "lateral": ["lateral"], "longitudinal": ["longitudinal"], "place, stuck check, collision":
-            ["place", "unforeseen", "collision"], "all kernels (copies only)": [""]}
+            "first moves (atomics)": ["scatter_region"], "lateral": ["lateral"], "longitudinal": ["longitudinal"],
+            "place, stuck check, collision": ["place", "unforeseen", "collision"],
+            "all kernels (the copy only)": [""]}
 
 
 def replay_without(realtime: RealtimeFRS, left_out: list, repeat: int) -> float:
     """Median replay (ms) of the call's graph captured with the kernels whose keys contain one of
     `left_out` not launched."""
-    launch = wp.launch
-
-    def some(kernel, *args, **kwargs):
+    def some(launch, kernel, *args, **kwargs):
         if not any(part in kernel.key for part in left_out):
             launch(kernel, *args, **kwargs)
 
+    return replay_with(realtime, some, repeat)
+
+
+def replay_with(realtime: RealtimeFRS, instead, repeat: int) -> float:
+    """Median replay (ms) of the call's graph captured with `instead(wp.launch, kernel, ...)`
+    called for each of its launches."""
+    launch = wp.launch
     dev = realtime.engine.device
-    wp.launch = some
+    wp.launch = lambda *args, **kwargs: instead(launch, *args, **kwargs)
     try:
         with wp.ScopedCapture(device=dev) as capture:
             realtime._launch()
@@ -114,8 +111,8 @@ def main() -> None:
             if args.leave_out and kernel.startswith("factored") and device.startswith("cuda"):
                 critical_path(realtime, args.repeat)
     if device.startswith("cuda"):
-        floor = launch_floor(engine, realtime, args.repeat)
-        print(f"\n{wp.get_device(device).name}: launch floor (empty kernels, same graph shape) {floor:.3f} ms")
+        floor = launch_floor(realtime, args.repeat)
+        print(f"\n{wp.get_device(device).name}: launch floor (the last call's graph, empty kernels) {floor:.3f} ms")
     print("vehicles, kernel, median call (ms), median graph replay (ms)")
     for count, kernel, call_ms, replay_ms in rows:
         print(f"{count:>4} {kernel:>10} {call_ms:>9.3f} {replay_ms:>9.3f}")

@@ -202,10 +202,10 @@ class Engine:
         nvx, nvy = self.grid.vx.n, self.grid.vy.n
         cells = np.flatnonzero(p0)
         joint = wp.zeros(n * n_u, dtype=wp.float32, device=dev)
+        unused = [wp.empty(0, dtype=dtype, device=dev) for dtype in (wp.float64, wp.int32, wp.int32)]  # (real-time)
         wp.launch(self.transfer.place, dim=len(cells), device=dev, inputs=[
             joint, wp.array((cells * n_u + u0).astype(np.int32), dtype=wp.int32, device=dev),
-            wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev),
-            wp.empty(0, dtype=wp.float64, device=dev)])  # no summary to zero
+            wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev), *unused])
         mixed = wp.empty(n * n_u, dtype=wp.float32, device=dev)
         joint_next = wp.empty(n * n_u, dtype=wp.float32, device=dev)
         key = (float(gamma), prio.astype(np.float32).tobytes())

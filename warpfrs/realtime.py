@@ -1,11 +1,11 @@
 """Repeated FRS + collision for one or many vehicles at a time, as a safety loop runs it.
 
 `RealtimeFRS` allocates every buffer once for a batch of B vehicles. A call stages their
-mixtures, initial cells, ego plans and launch regions in one packed copy, runs the box
-probabilities, K steps and the collision sums of all B in one launch each, and reads back only
-P_k. A step launches over each vehicle's sheared region (`support.sheared`: a velocity box with a
+mixtures, initial cells, ego plans and launch regions in one packed buffer of pinned memory
+(which its first launch copies to the device), runs the box probabilities, K steps and the
+collision sums of all B in one launch each, and reads back only P_k. A step launches over each vehicle's sheared region (`support.sheared`: a velocity box with a
 position row per velocity cell), which is data (per-vehicle bounds, row starts and prefix sums of
-the sizes), so on CUDA the whole call, copies included, is one CUDA graph, recaptured only when
+the sizes), so on CUDA the whole call, read-back included, is one CUDA graph, recaptured only when
 the regions outgrow the launch sizes it was captured with.
 
 Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default on
@@ -284,14 +284,14 @@ class RealtimeFRS:
         e, wp = self.engine, self.wp
         T, L, dev = e.transfer, e.lattice, e.device
         B, K, n_u = self.batch, self.steps, e.inputs.size
-        v = self._in.views
-        self._in.upload()
+        v, staged = self._in.views, self._in.staged
         scatters = self.kernel != "factored"
         if scatters:
             for arr in (self.p, self.outside, self.stuck):
                 arr.zero_()
-        wp.launch(T.place, dim=max(B * MAX_CELLS, self.summary.size), device=dev,
-                  inputs=[self._p_flat, v["cell_index"], v["cell_mass"], self._summary_flat])
+        words = self._in.words
+        wp.launch(T.place, dim=max(B * MAX_CELLS, self.summary.size, words[0].size), device=dev,
+                  inputs=[self._p_flat, staged["cell_index"], staged["cell_mass"], self._summary_flat, *words])
         launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
         if self.kernel == "scatter":
             e.normalisers(self.q, self.z)
@@ -363,12 +363,13 @@ class RealtimeFRS:
 
 class _Packed:
     """Named arrays of several dtypes packed in one host buffer (pinned for CUDA) and one device
-    buffer, so that staging a call's inputs is a single copy; `views` alias the device buffer."""
+    buffer: `host` aliases the first for numpy, `staged` for the kernels (on CUDA the device reads
+    pinned memory directly), `views` the second. The first launch of a call copies the buffer's
+    `words` (staged, device) over, so that staging takes no copy of its own."""
 
     ALIGN = 16  # bytes
 
     def __init__(self, wp, device: str, fields: dict):
-        self.wp = wp
         layout, total = {}, 0
         for name, (dtype, shape) in fields.items():
             layout[name] = total
@@ -376,18 +377,17 @@ class _Packed:
         self.device_buffer = wp.zeros(total, dtype=wp.uint8, device=device)
         self.host_buffer = wp.zeros(total, dtype=wp.uint8, device="cpu", pinned=device != "cpu")
         raw = self.host_buffer.numpy()
-        self.host, self.views = {}, {}
+        self.words = tuple(wp.array(ptr=buffer.ptr, shape=(total // 4,), dtype=wp.int32, device=device)
+                           for buffer in (self.host_buffer, self.device_buffer))
+        self.host, self.staged, self.views = {}, {}, {}
         for name, (dtype, shape) in fields.items():
             vector = wp.types.type_is_vector(dtype)
             host_shape = shape + ((dtype._length_,) if vector else ())
             item = np.dtype(wp.dtype_to_numpy(dtype._wp_scalar_type_ if vector else dtype))
             size = int(np.prod(host_shape)) * item.itemsize
             self.host[name] = raw[layout[name]:layout[name] + size].view(item).reshape(host_shape)
-            self.views[name] = wp.array(ptr=self.device_buffer.ptr + layout[name], shape=shape, dtype=dtype,
-                                        device=device)
-
-    def upload(self) -> None:
-        self.wp.copy(self.device_buffer, self.host_buffer)
+            for views, buffer in ((self.staged, self.host_buffer), (self.views, self.device_buffer)):
+                views[name] = wp.array(ptr=buffer.ptr + layout[name], shape=shape, dtype=dtype, device=device)
 
 
 class _Plans:

@@ -563,15 +563,18 @@ def collision_sum(L: Lattice, marginal: wp.array2d(dtype=float), ego: wp.array(d
 
 @wp.kernel
 def place(p: wp.array(dtype=float), index: wp.array(dtype=int), mass: wp.array(dtype=float),
-          summary: wp.array(dtype=wp.float64)):
-    """p[index[t]] = mass[t]: the initial cells of known states (index < 0: unused slot); and
-    summary[t] = 0 (the real-time call's read-back, zeroed here rather than in a launch of its
-    own). Launched over the larger of the two."""
+          summary: wp.array(dtype=wp.float64), staged: wp.array(dtype=wp.int32), inputs: wp.array(dtype=wp.int32)):
+    """p[index[t]] = mass[t]: the initial cells of known states (index < 0: unused slot); and,
+    for the real-time call, summary[t] = 0 (its read-back) and inputs[t] = staged[t] (its packed
+    inputs, read from pinned host memory that the device maps), here rather than in a launch or
+    a copy of their own. Launched over the largest of the three."""
     t = wp.tid()
     if t < index.shape[0] and index[t] >= 0:
         p[index[t]] = mass[t]
     if t < summary.shape[0]:
         summary[t] = wp.float64(0.0)
+    if t < staged.shape[0]:
+        inputs[t] = staged[t]
 
 
 @wp.kernel
