@@ -219,14 +219,16 @@ def run_bench(args) -> int:
         realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
         results["realtime"][kernel] = {
             "frs_ms": statistics.median(timed(lambda: realtime(model, INITIAL_STATE, ego), max(repeat, 20), sync)),
-            "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync))}
+            "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync)),
+            "scatter_moves": realtime.scatter_moves}
         print(f"  realtime, {kernel}: {results['realtime'][kernel]['frs_ms']:.3f} ms for {steps} steps + collision",
               flush=True)
     results["realtime"]["region_states"] = realtime.region_sizes()[0].tolist()
     fleet = RealtimeFRS(engine, steps, batch=args.vehicles)
     states = fleet_states(grid, args.vehicles)
     fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)
-    results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.kernel, "frs_ms": statistics.median(
+    results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.kernel, "scatter_moves": fleet.scatter_moves,
+                        "frs_ms": statistics.median(
         timed(lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles), max(repeat, 5), sync))}
     results["batch"]["replay_ms"] = statistics.median(timed(fleet.replay, max(repeat, 5), sync))
     print(f"  {args.vehicles} vehicles batched ({fleet.kernel}): {results['batch']['frs_ms']:.3f} ms", flush=True)
@@ -314,6 +316,12 @@ def _has(module: str) -> bool:
     return True
 
 
+def _atomic_moves(row: dict) -> str:
+    """How many first moves a real-time row ran by atomics (see `RealtimeFRS`), for its label."""
+    moves = row.get("scatter_moves", 0)
+    return "" if not moves else ", first move by atomics" if moves == 1 else f", first {moves} moves by atomics"
+
+
 def print_table(r: dict) -> None:
     steps = r["steps"]
     print()
@@ -331,11 +339,12 @@ def print_table(r: dict) -> None:
     print(f"real-time launch regions (sheared rows, states) at each step: {r['realtime']['region_states']}")
     for kernel in kernels(r["device"]):
         row = r["realtime"][kernel]
-        print(f"realtime path, {kernel} kernel (preallocated, CUDA graph on GPUs): {row['frs_ms']:.3f} ms for "
-              f"{steps} steps + collision, of which {row['replay_ms']:.3f} ms replaying the device work and copies")
+        print(f"realtime path, {kernel} kernel{_atomic_moves(row)} (preallocated, CUDA graph on GPUs): "
+              f"{row['frs_ms']:.3f} ms for {steps} steps + collision, of which {row['replay_ms']:.3f} ms replaying "
+              f"the device work and copies")
     b = r["batch"]
-    print(f"{b['vehicles']} vehicles in one batched call ({b['kernel']}): {b['frs_ms']:.3f} ms for {steps} steps + "
-          f"collision each, {b['replay_ms']:.3f} ms of it replaying the device work and copies")
+    print(f"{b['vehicles']} vehicles in one batched call ({b['kernel']}{_atomic_moves(b)}): {b['frs_ms']:.3f} ms "
+          f"for {steps} steps + collision each, {b['replay_ms']:.3f} ms of it replaying the device work and copies")
     print(f"markov baseline (joint state x input chain, scatter): {r['markov']['frs_ms']:.3f} ms for "
           f"{steps} steps + collision")
     best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]]
