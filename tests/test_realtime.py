@@ -197,6 +197,12 @@ def test_branchless_kernels_on_the_cpu(case):
     np.testing.assert_allclose(got, pk_ref, atol=2e-6)
 
 
+def test_a_negative_count_of_scattered_moves_is_refused():
+    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
+    with pytest.raises(InputError, match="scatter_moves"):
+        RealtimeFRS(engine, steps=5, kernel="factored", scatter_moves=-1)
+
+
 def test_a_batch_beyond_32_bit_indexing_is_refused():
     """The step kernels index p and h in 32 bits: a batch that would overflow them is an input
     error (before anything is allocated), not a wrong answer."""

@@ -3,16 +3,19 @@
 `RealtimeFRS` allocates every buffer once for a batch of B vehicles. A call stages their
 mixtures, initial cells, ego plans and launch regions in one packed buffer of pinned memory
 (which its first launch copies to the device), runs the box probabilities, K steps and the
-collision sums of all B in one launch each, and reads back only P_k. A step launches over each vehicle's sheared region (`support.sheared`: a velocity box with a
-position row per velocity cell), which is data (per-vehicle bounds, row starts and prefix sums of
-the sizes), so on CUDA the whole call, read-back included, is one CUDA graph, recaptured only when
-the regions outgrow the launch sizes it was captured with.
+collision sums of all B in one launch each, and reads back only P_k. A step launches over each
+vehicle's sheared region (`support.sheared`: a velocity box with a position row per velocity
+cell), which is data (per-vehicle bounds, row starts and prefix sums of the sizes), so on CUDA
+the whole call, read-back included, is one CUDA graph, recaptured only when the regions outgrow
+the launch sizes it was captured with.
 
 Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default on
 CUDA) and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the
-states with mass). On the CPU the default, `auto`, picks per move: a narrow mixture (the shipped
-predictor's are) keeps the support far inside the region, where the scatter over the states with
-mass is cheaper; a wide one fills it, where the factored step is.
+states with mass). On CUDA the factored kernel leaves its first moves (two for one vehicle, one
+for a batch) to one scatter launch each over the still small regions (`transfer.scatter_region`),
+which costs less than two gathers. On the CPU the default, `auto`, picks per move: a narrow
+mixture (the shipped predictor's are) keeps the support far inside the region, where the scatter
+over the states with mass is cheaper; a wide one fills it, where the factored step is.
 
 The regions are planned without the step's box probabilities, assuming that only velocity cells
 with no admissible input at all can be stuck; they then depend on a vehicle's initial cells
@@ -68,6 +71,8 @@ class RealtimeFRS:
         self.run = run or (RUN_ONE if batch == 1 else RUN_MANY)
         if scatter_moves is None:
             scatter_moves = 0 if on_cpu else SCATTER_ONE if batch == 1 else SCATTER_MANY
+        if scatter_moves < 0:
+            raise InputError(f"scatter_moves: the first moves run by atomics must be >= 0, got {scatter_moves}")
         self.scatter_moves = min(scatter_moves, steps) if self.kernel == "factored" else 0
         self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
