@@ -227,9 +227,9 @@ def run_bench(args) -> int:
     fleet = RealtimeFRS(engine, steps, batch=args.vehicles)
     states = fleet_states(grid, args.vehicles)
     fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)
+    call = lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)  # noqa: E731
     results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.kernel, "scatter_moves": fleet.scatter_moves,
-                        "frs_ms": statistics.median(
-        timed(lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles), max(repeat, 5), sync))}
+                        "frs_ms": statistics.median(timed(call, max(repeat, 5), sync))}
     results["batch"]["replay_ms"] = statistics.median(timed(fleet.replay, max(repeat, 5), sync))
     print(f"  {args.vehicles} vehicles batched ({fleet.kernel}): {results['batch']['frs_ms']:.3f} ms", flush=True)
     markov = MarkovModel(accel=(0.0, 0.0))

@@ -211,7 +211,8 @@ class RealtimeFRS:
         return e.collision(e.position_marginal(p), self.vehicle, self.ego_size, np.asarray(plan, dtype=float))
 
     def replay(self) -> None:
-        """Upload the staged inputs, run the batch and fetch its summary (the graph on CUDA)."""
+        """Run the batch on the staged inputs (its first kernel copies them to the device) and fetch
+        its summary (the graph on CUDA)."""
         if self._graph is not None:
             self.wp.capture_launch(self._graph)
         else:

@@ -5,9 +5,9 @@ with Gauss-Legendre rules of 6, 12 or 20 points as |rho| grows past 0.3 and 0.75
 0.925 the singular part is taken out analytically, as in Genz's "Numerical computation of
 rectangular bivariate and trivariate normal and t probabilities", 2004). Everything here is
 float64: the box probabilities must be right to 1e-7 absolute, even for |rho| close to 1 and far
-tails. Box probabilities take two launches: one CDF per thread for each
-(step, input, maneuver, corner), then one thread per (step, input) sums them (a thread per box
-looping over maneuvers and corners took 0.13 ms on an H100, latency-bound; this spreads it).
+tails. Box probabilities take two launches: one CDF per thread for each (step, input, maneuver,
+corner), then one thread per (step, input) sums them (a thread per box looping over maneuvers and
+corners took 0.13 ms on an H100, latency-bound; this spreads it).
 The module holds only these small kernels so that it compiles fast.
 """
 import numpy as np
@@ -88,7 +88,8 @@ def bvn_upper(h: wp.float64, k: wp.float64, r: wp.float64,
                 one - c * bs * (one - d * bs) / wp.float64(3.0))
         a = a * half
         total = wp.float64(0.0)
-        for i in range(9, 19):  # the 20-point rule
+        first, nodes = genz_rule(r)  # |rho| >= 0.925: the 20-point rule
+        for i in range(first, first + nodes):
             for sign in range(2):
                 xs = a * (one + (wp.float64(2 * sign) - one) * gl_x[i])
                 xs = xs * xs
