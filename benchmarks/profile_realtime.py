@@ -3,8 +3,7 @@ the median graph replay, and the per-kernel device times of calls launched one b
 critical path of the factored call's graph (`--leave-out`: its replay with each family of
 kernels left out, so the difference is what that family adds to a replay; the results of such a
 graph are meaningless, only its time counts); and the launch floor: the replay of the last
-call's graph with each of its kernels replaced by one that does nothing (the read-back copy
-stays).
+call's graph with each of its kernels replaced by one that does nothing.
 
     python benchmarks/profile_realtime.py [--device cuda:0] [--vehicles 1 64] [--repeat 50] [--runs 1 3]
                                           [--leave-out]
@@ -39,8 +38,8 @@ def launch_floor(realtime: RealtimeFRS, repeat: int) -> float:
 # kernel families of the factored call, by substrings of their keys
 FAMILIES = {"box corners": ["box_corners"], "box sums": ["box_probabilities"], "normaliser": ["normaliser"],
             "first moves (atomics)": ["scatter_region"], "lateral": ["lateral"], "longitudinal": ["longitudinal"],
-            "place, stuck check, collision": ["place", "unforeseen", "collision"],
-            "all kernels (the copy only)": [""]}
+            "place": ["place"], "stuck check": ["unforeseen"], "collision": ["collision"],
+            "read-back": ["read_back"]}
 
 
 def replay_without(realtime: RealtimeFRS, left_out: list, repeat: int) -> float:

@@ -99,11 +99,13 @@ class RealtimeFRS:
         self.q = wp.zeros((B * K, n_u), dtype=wp.float32, device=dev)
         self.z = wp.zeros((B * K, nvel), dtype=wp.float32, device=dev)
         self.p = wp.zeros((B, K + 1, n), dtype=wp.float32, device=dev)
-        # read back in one copy: P_k, the stuck mass of each step, unforeseen stuck cells per step
+        # read back as one block (`transfer.read_back`): P_k, the stuck mass of each step, unforeseen
+        # stuck cells per step
         self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
         self._summary_flat = self.summary.reshape((B * 3 * K,))
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
         self._summary = self._summary_host.numpy()
+        self._summary_out = wp.array(ptr=self._summary_host.ptr, shape=(B * 3 * K,), dtype=wp.float64, device=dev)
         self._p_flat = self.p.reshape((B * (K + 1) * n,))
         if self.kernel != "scatter":  # the factored step: its kernels, tables and shares q(u) / Z(v)
             self._kernels, self._bits = self._specialised()
@@ -302,7 +304,8 @@ class RealtimeFRS:
         if self.kernel == "scatter":
             e.normalisers(self.q, self.z)
         else:  # Z and the factored step's shares (and the first scatter move's target cleared)
-            wp.launch(self._kernels[0], dim=(self.z.shape[0], e.inputs.ay.n, self.z.shape[1]), device=dev,
+            rows = self.z.shape[0] + (1 if self.scatter_moves else 0)  # a row more clears that target
+            wp.launch(self._kernels[0], dim=(rows, e.inputs.ay.n, self.z.shape[1]), device=dev,
                       inputs=[self._bits, self.q, self.z, self._c, L, self.p, self._sources(1),
                               1 if self.scatter_moves else -1])
         q = self.q.reshape((B, K, n_u))
@@ -318,7 +321,7 @@ class RealtimeFRS:
                   inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.summary])
         if scatters:
             wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.summary], device=dev)
-        wp.copy(self._summary_host, self.summary)
+        wp.launch(T.read_back, dim=self.summary.size, inputs=[self._summary_flat, self._summary_out], device=dev)
 
     def _factored_now(self, k: int) -> bool:
         """Whether move k runs the factored step. "auto" (the CPU) compares the two costs measured
@@ -354,12 +357,12 @@ class RealtimeFRS:
         e, wp = self.engine, self.wp
         if self.kernel == "factored":  # one of its first moves: onto a region cleared beforehand
             then = k + 2 if k + 1 < self.scatter_moves else -1  # the next such move's target
-            rows = self._sizes("cells", k)  # enough threads to clear that target in one pass, too
-            if then > 0:
-                rows = max(rows, -(-self._sizes("cells", then) // e.inputs.size))
+            sources = rows = self._sizes("cells", k)
+            if then > 0:  # and rows of threads enough to clear that target in one pass
+                rows += -(-self._sizes("cells", then) // e.inputs.size)
             wp.launch(e.transfer.scatter_region, dim=(rows, e.inputs.size), device=e.device,
-                      inputs=[e.lattice, self.p, q, z, k, self._sources(k), self._sources(max(then, 0)), then, rows,
-                              self.summary])
+                      inputs=[e.lattice, self.p, q, z, k, self._sources(k), sources, self._sources(max(then, 0)), then,
+                              rows, self.summary])
         elif not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
             e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
         else:

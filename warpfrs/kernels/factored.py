@@ -174,12 +174,15 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         `admissible_rows`), every row r (vehicle b, step k: b K + k) in one launch of (rows,
         ay rows, velocity cells); and the shares c[((r n_ay + ib) n_ax + a) V + v] = q[r, (a, ib)]
         / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step kernels index flat
-        arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing). On the side it
-        zeroes p[b, clear_step] over the regions `clear` when the first move scatters onto them
-        (`transfer.scatter_region`; clear_step < 0: it does not)."""
+        arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing). When the first
+        move scatters onto the regions `clear` (`transfer.scatter_region`; clear_step >= 0), the
+        launch has one row more, whose threads zero p[b, clear_step] over them instead, so that
+        no thread waits on both jobs."""
         r, ib, v = wp.tid()
-        if clear_step >= 0:
-            clear_region(L, p, clear, clear_step, (r * n_ay + ib) * z.shape[1] + v, z.shape[0] * n_ay * z.shape[1])
+        if r == z.shape[0]:
+            if clear_step >= 0:
+                clear_region(L, p, clear, clear_step, ib * z.shape[1] + v, n_ay * z.shape[1])
+            return
         total = float(0.0)
         for jb in range(n_ay):
             admitted = bits[jb, v]
@@ -250,12 +253,13 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         mid regions and every ax row a: the mass that the inputs (a, any ay) move laterally from
         vehicle b's step k (p: (B, K + 1, N) flattened; c: `normaliser`'s shares) onto (y', vy').
         One thread per run of cells along y (runs: the runs' prefix sums over the vehicles).
-        Regions are sheared."""
+        Regions are sheared. Threads past the runs (a graph launches a fixed capacity) find
+        themselves past their region's x rows: they read a clamped row and store nothing, so no
+        branch waits on the prefix sums before the loads."""
         t = wp.tid()
-        if t >= runs[runs.shape[0] - 1]:
-            return
         b = batch_member(runs, t)
         ix, iy, ivx, ivy, rx, ry = run_cell(mid, b, t - runs[b], 1, run)
+        ix = wp.min(ix, L.n[0] - 1)
         lo = src.lo[b]  # the source region's bounds (x and vx hold by construction)
         n = src.n[b]
         plane = L.n[2] * L.n[3]
@@ -287,7 +291,7 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         columns = h.shape[0] / n_ax
         cell = mid.offsets[b] + ((rx * m[1] + ry) * m[2] + ivx - mid.lo[b][2]) * m[3] + ivy - mid.lo[b][3]
         for j in range(run):
-            if ry + j < m[1]:
+            if rx < m[0] and ry + j < m[1]:
                 for a in range(n_ax):
                     h[a * columns + cell + j * m[2] * m[3]] = block[j, a]
 
@@ -323,20 +327,15 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each
         cell, plus the cell's own mass where it cannot move (z[b, k, its velocity] = 0; added to
         summary[b, K + k], the stuck mass of step k + 1). One thread per run of cells along x
-        (runs: the runs' prefix sums over the vehicles). Regions are sheared."""
+        (runs: the runs' prefix sums over the vehicles). Regions are sheared. Threads past the
+        runs find themselves past their region's x rows and store nothing (their reads of h are
+        clamped), so no branch waits on the prefix sums before the loads."""
         t = wp.tid()
-        if t >= runs[runs.shape[0] - 1]:
-            return
         b = batch_member(runs, t)
         ix, iy, ivx, ivy, rx, _ = run_cell(dst, b, t - runs[b], 0, run)
         width = dst.n[b][0]
         totals = runs_t()
-        if z[b, k, ivx * L.n[3] + ivy] <= 0.0:  # cannot move: a cell keeps its own mass
-            for j in range(run):
-                if rx + j < width and in_row(src, b, 0, ix + j, ivx) and in_row(src, b, 1, iy, ivy):
-                    totals[j] = p[b, k, flat(L, ix + j, iy, ivx, ivy)]
-                    if totals[j] > 0.0:
-                        wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(totals[j]))
+        stuck = z[b, k, ivx * L.n[3] + ivy] <= 0.0  # loaded here, tested after the loop's loads
         first = mid.offsets[b]
         columns = h.shape[0] / n_ax
         lo = mid.lo[b]  # the mid region's bounds (y and vy hold by construction)
@@ -355,6 +354,13 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
                 held = sa >= lo[2] and sa < lo[2] + n[2]
                 totals = gather(totals, longitudinal_line(h, base, mid, b, lo, n, ix, ry, ivy, sa, move[3], held),
                                 share[2], share[3])
+        if stuck:  # cannot move: a cell keeps its own mass
+            for j in range(run):
+                if rx + j < width and in_row(src, b, 0, ix + j, ivx) and in_row(src, b, 1, iy, ivy):
+                    own = p[b, k, flat(L, ix + j, iy, ivx, ivy)]
+                    totals[j] += own
+                    if own > 0.0:
+                        wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(own))
         for j in range(run):
             if rx + j < width:
                 p[b, k + 1, flat(L, ix + j, iy, ivx, ivy)] = totals[j]

@@ -409,30 +409,34 @@ def clear_region(L: Lattice, p: wp.array3d(dtype=float), S: Sources, step: int, 
 
 @wp.kernel
 def scatter_region(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), z: wp.array3d(dtype=float),
-                   k: int, S: Sources, clear: Sources, clear_step: int, threads: int,
+                   k: int, S: Sources, sources: int, clear: Sources, clear_step: int, threads: int,
                    summary: wp.array2d(dtype=wp.float64)):
     """Move k of the real-time call as `scatter` does it, one thread per transfer (t, u) from
-    step k's regions S, for the moves whose few sources make two gathers slower than atomics.
-    p[b, k + 1] must be zero over the cells the move reaches; stuck mass also goes to
-    summary[b, K + k], as in the factored step; off-grid mass is not tallied. On the side the
-    threads zero p[b, clear_step] over the regions `clear`, the next such move's target
-    (clear_step < 0: none; threads: the launch's first dimension)."""
+    step k's sheared regions S (t < sources, the capacity), for the moves whose few sources make
+    two gathers slower than atomics. p[b, k + 1] must be zero over the cells the move reaches;
+    stuck mass also goes to summary[b, K + k], as in the factored step; off-grid mass is not
+    tallied. A transfer's loads (p, Z, q) issue together, before any test of their values. The
+    threads t >= sources (threads: the launch's first dimension) zero p[b, clear_step] over the
+    regions `clear` instead, the next such move's target (clear_step < 0: none), so that no
+    thread waits on both jobs."""
     t, u = wp.tid()
-    if clear_step >= 0:
-        clear_region(L, p, clear, clear_step, t * q.shape[2] + u, threads * q.shape[2])
-    if not covered(S, t):
+    if t >= sources:
+        if clear_step >= 0:
+            clear_region(L, p, clear, clear_step, (t - sources) * q.shape[2] + u, (threads - sources) * q.shape[2])
         return
-    b, ix, iy, ivx, ivy, i = source(L, S, t)
-    mass = p[b, k, i]
-    if mass == 0.0:
-        return
+    live = covered(S, t)
+    b, ix, iy, ivx, ivy, i = source(L, S, t)  # past the regions (not live): a cell beyond, not read
+    mass = p[b, k, wp.where(live, i, 0)]
     zi = z[b, k, ivx * L.n[3] + ivy]
+    qu = q[b, k, u]
+    if not live or mass == 0.0:
+        return
     if zi <= 0.0:
         if u == 0:
             wp.atomic_add(p, b, k + 1, i, mass)
             wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(mass))
         return
-    send(L, ix, iy, ivx, ivy, u, mass * q[b, k, u] / zi, p[b, k + 1], summary, -1, 0)
+    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p[b, k + 1], summary, -1, 0)
 
 
 @wp.func
@@ -607,6 +611,14 @@ def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dty
                     total += p[b, k + 1, (ix * L.n[1] + iy) * n_vel + v]
     if total > 0.0:
         wp.atomic_add(summary, b, k, wp.float64(total))
+
+
+@wp.kernel
+def read_back(summary: wp.array(dtype=wp.float64), host: wp.array(dtype=wp.float64)):
+    """host[t] = summary[t]: the real-time call's results written by the last launch straight
+    into pinned host memory that the device maps, which ends a GPU's chain sooner than a copy."""
+    t = wp.tid()
+    host[t] = summary[t]
 
 
 @wp.kernel
