@@ -3,11 +3,11 @@
 `RealtimeFRS` allocates every buffer once for a batch of B vehicles. A call stages their
 mixtures, initial cells, ego plans and launch regions in one packed buffer of pinned memory
 (which its first launch copies to the device), runs the box probabilities, K steps and the
-collision sums of all B in one launch each, and reads back only P_k. A step launches over each
-vehicle's sheared region (`support.sheared`: a velocity box with a position row per velocity
-cell), which is data (per-vehicle bounds, row starts and prefix sums of the sizes), so on CUDA
-the whole call, read-back included, is one CUDA graph, recaptured only when the regions outgrow
-the launch sizes it was captured with.
+collision sums of all B in one launch each, and reads back only P_k (its last launch writes them
+into pinned memory). A step launches over each vehicle's sheared region (`support.sheared`: a
+velocity box with a position row per velocity cell), which is data (per-vehicle bounds, row
+starts and prefix sums of the sizes), so on CUDA the whole call, read-back included, is one CUDA
+graph, recaptured only when the regions outgrow the launch sizes it was captured with.
 
 Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default on
 CUDA) and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the
