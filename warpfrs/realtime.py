@@ -213,8 +213,8 @@ class RealtimeFRS:
         return e.collision(e.position_marginal(p), self.vehicle, self.ego_size, np.asarray(plan, dtype=float))
 
     def replay(self) -> None:
-        """Run the batch on the staged inputs (its first kernel copies them to the device) and fetch
-        its summary (the graph on CUDA)."""
+        """Run the batch on the staged inputs (its first kernel copies them to the device; its last
+        writes the summary back to pinned memory): the graph on CUDA."""
         if self._graph is not None:
             self.wp.capture_launch(self._graph)
         else:
