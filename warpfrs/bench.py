@@ -341,7 +341,7 @@ def print_table(r: dict) -> None:
         row = r["realtime"][kernel]
         print(f"realtime path, {kernel} kernel{_atomic_moves(row)} (preallocated, CUDA graph on GPUs): "
               f"{row['frs_ms']:.3f} ms for {steps} steps + collision, of which {row['replay_ms']:.3f} ms replaying "
-              f"the device work (staging and read-back included)")
+              f"the device work")
     b = r["batch"]
     print(f"{b['vehicles']} vehicles in one batched call ({b['kernel']}{_atomic_moves(b)}): {b['frs_ms']:.3f} ms "
           f"for {steps} steps + collision each, {b['replay_ms']:.3f} ms of it replaying the device work")

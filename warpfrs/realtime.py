@@ -304,10 +304,9 @@ class RealtimeFRS:
         if self.kernel == "scatter":
             e.normalisers(self.q, self.z)
         else:  # Z and the factored step's shares (and the first scatter move's target cleared)
-            rows = self.z.shape[0] + (1 if self.scatter_moves else 0)  # a row more clears that target
-            wp.launch(self._kernels[0], dim=(rows, e.inputs.ay.n, self.z.shape[1]), device=dev,
-                      inputs=[self._bits, self.q, self.z, self._c, L, self.p, self._sources(1),
-                              1 if self.scatter_moves else -1])
+            clear = 1 if self.scatter_moves else -1  # step 1, move 0's target, cleared by a row more
+            wp.launch(self._kernels[0], dim=(self.z.shape[0] + int(clear > 0), e.inputs.ay.n, self.z.shape[1]),
+                      device=dev, inputs=[self._bits, self.q, self.z, self._c, L, self.p, self._sources(1), clear])
         q = self.q.reshape((B, K, n_u))
         z = self.z.reshape((B, K, self.z.shape[1]))
         for k in range(K):

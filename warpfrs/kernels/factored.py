@@ -254,9 +254,13 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         vehicle b's step k (p: (B, K + 1, N) flattened; c: `normaliser`'s shares) onto (y', vy').
         One thread per run of cells along y (runs: the runs' prefix sums over the vehicles).
         Regions are sheared. Threads past the runs (a graph launches a fixed capacity) find
-        themselves past their region's x rows: they read a clamped row and store nothing, so no
-        branch waits on the prefix sums before the loads."""
+        themselves past their region's x rows: with runs of one cell (latency-bound) they read a
+        clamped row and store nothing, so that no branch waits on the prefix sums before the
+        loads; with longer runs (a batch, throughput-bound) they return at once."""
         t = wp.tid()
+        if wp.static(run > 1):
+            if t >= runs[runs.shape[0] - 1]:
+                return
         b = batch_member(runs, t)
         ix, iy, ivx, ivy, rx, ry = run_cell(mid, b, t - runs[b], 1, run)
         ix = wp.min(ix, L.n[0] - 1)
@@ -329,8 +333,11 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         summary[b, K + k], the stuck mass of step k + 1). One thread per run of cells along x
         (runs: the runs' prefix sums over the vehicles). Regions are sheared. Threads past the
         runs find themselves past their region's x rows and store nothing (their reads of h are
-        clamped), so no branch waits on the prefix sums before the loads."""
+        clamped); as in `lateral`, only with longer runs do they return at once."""
         t = wp.tid()
+        if wp.static(run > 1):
+            if t >= runs[runs.shape[0] - 1]:
+                return
         b = batch_member(runs, t)
         ix, iy, ivx, ivy, rx, _ = run_cell(dst, b, t - runs[b], 0, run)
         width = dst.n[b][0]
