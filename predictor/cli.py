@@ -3,15 +3,11 @@ import argparse
 import json
 import os
 
+from warpfrs.cli import add_device, command_parser
 from warpfrs.errors import InputError
+from warpfrs.outputs import atomic_write, check_output
 
 MODEL_NAMES = ("lc-lstm", "a-lstm", "cs-lstm")  # = predictor.models.MODELS, without importing torch
-
-
-def _check_out_folder(path: str, flag: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(f"{flag}: folder {folder} does not exist")
 
 
 def _load_batch(args):
@@ -37,7 +33,7 @@ def cmd_train(args) -> int:
     from predictor.models.inputs import Batch, read_samples, vehicle_groups
     from predictor.train import TrainConfig, resolve_device, split_by_vehicle, train
 
-    _check_out_folder(args.out, "--out")
+    check_output(args.out, "--out", ".pt", inputs=[args.data, args.val])
     if args.variance_rule and args.model != "a-lstm":
         raise InputError("--variance-rule applies to --model a-lstm only")
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, patience=args.patience,
@@ -60,9 +56,8 @@ def cmd_train(args) -> int:
     meta = {"data": os.path.abspath(args.data), "train_samples": len(data), "val_samples": len(val),
             "train_config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}, "device": str(device),
             "threads": torch.get_num_threads(), "seconds": seconds, "history": history}
-    tmp = args.out + ".tmp"
-    checkpoint.save(model, tmp, meta)
-    os.replace(tmp, args.out)
+    with atomic_write(args.out) as fh:
+        checkpoint.save(model, fh, meta)
     best = min(h["val_loss"] for h in history)
     print(f"{args.model}: {len(history)} epoch(s) in {seconds:.0f} s on {device}, best val loss {best:.4f}; "
           f"wrote {args.out}")
@@ -77,7 +72,7 @@ def cmd_eval(args) -> int:
     from predictor.train import resolve_device
 
     if args.json:
-        _check_out_folder(args.json, "--json")
+        check_output(args.json, "--json", ".json")
     device = resolve_device(args.device)
     lc_path, a_path, cs_path = args.lc_lstm or DEFAULT_LC, args.a_lstm or DEFAULT_A, args.cs_lstm or DEFAULT_CS
     predictor = Predictor.load(lc_path, a_path, device)
@@ -95,15 +90,15 @@ def cmd_eval(args) -> int:
         out = {"a_lstm": a_m.table(), "cs_lstm": cs_m.table(), "samples": len(data),
                "calibration": {name: {"inside_1sigma": m.inside_1sigma, "inside_2sigma": m.inside_2sigma}
                                for name, m in (("a_lstm", a_m), ("cs_lstm", cs_m))}}
-        with open(args.json, "w") as f:
+        with atomic_write(args.json, "w") as f:
             json.dump(out, f, indent=2)
         print(f"wrote {args.json}")
     return 0
 
 
-def register(sub):
-    """Add top-level `warpfrs ...` subcommands owned by the predictor package."""
-    pred = sub.add_parser("predictor", help="train and evaluate the acceleration predictor")
+def register(sub, command: str, help: str):
+    """Add `warpfrs predictor train | eval`."""
+    pred = command_parser(sub, command, help)
     psub = pred.add_subparsers(dest="predictor_command", required=True)
 
     t = psub.add_parser("train", help="train one model (Adam, lr 1e-3, early stopping) and write a checkpoint")
@@ -116,10 +111,10 @@ def register(sub):
     t.add_argument("--time-limit", type=float, help="minutes; stop after validating once exceeded")
     t.add_argument("--variance-rule", choices=("paper", "accumulate"),
                    help="a-lstm only: position variance rule (default accumulate)")
-    t.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default auto)")
+    add_device(t)
     t.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--out", required=True, help="checkpoint file to write (.pt)")
+    t.add_argument("-o", "--out", required=True, help="checkpoint file to write (.pt)")
     t.set_defaults(func=cmd_train)
 
     e = psub.add_parser("eval", help="Table I (RMSE, ADE, FDE, NLL) and calibration, A-LSTM vs CS-LSTM")
@@ -134,7 +129,7 @@ def register(sub):
     e.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped predictor/weights/lc_lstm.pt)")
     e.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped predictor/weights/a_lstm.pt)")
     e.add_argument("--cs-lstm", help="CS-LSTM checkpoint (default: the shipped predictor/weights/cs_lstm.pt)")
-    e.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default auto)")
+    add_device(e)
     e.add_argument("--variance-rule", choices=("paper", "accumulate"),
                    help="propagate A-LSTM's accelerations with this rule (default: the one it was trained with)")
     e.add_argument("--json", help="also write {a_lstm: {rmse, ade, fde, nll}, cs_lstm: {...}} here")

@@ -1,50 +1,18 @@
-"""Subcommands of `warpfrs` that belong to the scenarios package (traffic generation, events).
+"""Subcommands of `warpfrs` that belong to the scenarios package (events and the risk loop).
 
-Each `register*` function adds parsers; handlers import highway-env and friends lazily.
+`register` adds one command's parser; handlers import the predictor, highway-env and friends
+lazily.
 """
+from warpfrs.cli import add_device, command_parser
 
 
-def register_data(data_sub):
-    """Add `warpfrs data ...` subcommands owned by the scenarios package."""
-    p = data_sub.add_parser(
-        "generate", help="simulate highway traffic with highway-env, write highD-format recordings")
-    p.add_argument("--out", required=True, help="output folder for NN_tracks.csv, ...")
-    p.add_argument("--recordings", type=int, default=1, help="number of recordings (default 1)")
-    p.add_argument("--minutes", type=float, default=15.0,
-                   help="recorded minutes per recording (default 15)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="recordings simulated in parallel (default 1)")
-    p.set_defaults(func=_generate)
+def register(sub, command: str, help: str):
+    """Add the parser of `command` (one of `PARSERS`)."""
+    p = command_parser(sub, command, help)
+    PARSERS[command](p)
 
 
-def _generate(args) -> int:
-    """Handler of `warpfrs data generate`."""
-    import os
-
-    from warpfrs.errors import InputError
-
-    if args.recordings < 1:
-        raise InputError(f"--recordings must be at least 1, got {args.recordings}")
-    if not args.minutes > 0:
-        raise InputError(f"--minutes must be positive, got {args.minutes}")
-    if args.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError(f"--out {args.out} exists and is not a folder")
-    from scenarios.traffic.generate import generate
-
-    results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs)
-    vehicles = sum(r["vehicles"] for r in results)
-    crashes = sum(r["crashes"] for r in results)
-    print(f"wrote {len(results)} recordings ({vehicles} vehicles, {crashes} crashes removed) "
-          f"to {args.out}")
-    return 0
-
-
-def register(sub):
-    """Add top-level `warpfrs ...` subcommands owned by the scenarios package."""
-    c = sub.add_parser("cutin", help="the paper's cut-in crash event: P_col(t) of both approaches")
+def _cutin_parser(c) -> None:
     _event_args(c)
     c.add_argument("--v-ego", type=float, default=31.0, help="ego speed, m/s (default 31)")
     c.add_argument("--v-diff", type=float, default=3.0, help="ego speed minus the other car's, m/s (default 3)")
@@ -56,13 +24,15 @@ def register(sub):
                                     "or a folder for PNG frames")
     c.set_defaults(func=_cutin)
 
-    s = sub.add_parser("sweep", help="the paper's 33 cut-in events: time to 20%% and the mean lead")
+
+def _sweep_parser(s) -> None:
     _common_args(s)
     s.add_argument("--markov-init", choices=("zero", "measured", "both"), default="both",
                    help="Markov baseline's initial input (default both)")
     s.set_defaults(func=_sweep)
 
-    r = sub.add_parser("rearend", help="rear-end event: the leader brakes hard (--sweep: gaps x decelerations)")
+
+def _rearend_parser(r) -> None:
     _event_args(r)
     r.add_argument("--v-ego", type=float, default=30.0, help="ego speed, m/s (default 30)")
     r.add_argument("--v-lead", type=float, default=30.0, help="leader speed before braking, m/s (default 30)")
@@ -73,8 +43,9 @@ def register(sub):
     r.add_argument("--decels", default="4,6,8", help="sweep decelerations, m/s^2 (default 4,6,8)")
     r.set_defaults(func=_rearend)
 
-    t = sub.add_parser("traffic", help="false alarms: the loop over every ego/neighbour pair of a recording")
-    _common_args(t)
+
+def _traffic_parser(t) -> None:
+    _common_args(t, outputs=("json",))
     source = t.add_mutually_exclusive_group(required=True)
     source.add_argument("--recording", help="folder of highD-format recordings (generated or real)")
     source.add_argument("--generate", action="store_true", help="simulate a short recording with highway-env")
@@ -87,11 +58,15 @@ def register(sub):
     t.set_defaults(func=_traffic)
 
 
-def _common_args(p) -> None:
-    p.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default auto)")
-    p.add_argument("--json", help="write the results to OUT.json")
-    p.add_argument("--plot", help="write the figure to OUT.png")
-    p.add_argument("--rerun", help="write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")
+PARSERS = {"cutin": _cutin_parser, "sweep": _sweep_parser, "rearend": _rearend_parser, "traffic": _traffic_parser}
+OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", "write the figure to OUT.png"),
+           "rerun": (".rrd", "write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")}
+
+
+def _common_args(p, outputs=tuple(OUTPUTS)) -> None:
+    add_device(p)
+    for flag in outputs:
+        p.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
     p.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
     p.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
 
@@ -104,20 +79,12 @@ def _event_args(p) -> None:
 
 
 def _check_outputs(args) -> None:
-    """Every output's folder must exist, and the files must have the right extension."""
-    import os
+    """Every output is checked before the work starts (`warpfrs.outputs.check_output`)."""
+    from warpfrs.outputs import check_output
 
-    from warpfrs.errors import InputError
-
-    for flag, ext in (("json", ".json"), ("plot", ".png"), ("rerun", ".rrd")):
-        path = getattr(args, flag, None)
-        if path is None:
-            continue
-        if not path.endswith(ext):
-            raise InputError(f"--{flag} {path}: expected a {ext} file")
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise InputError(f"--{flag}: folder {folder} does not exist")
+    for flag, (suffix, _) in OUTPUTS.items():
+        if getattr(args, flag, None) is not None:
+            check_output(getattr(args, flag), f"--{flag}", suffix)
 
 
 def _loop(args, markov_inits, keep_frs, stop_above=False, grid=None):

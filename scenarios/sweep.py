@@ -6,12 +6,12 @@ first time above 20%; the lead is t20_markov - t20_predicted (s, positive = the 
 approach warns earlier), averaged over the events where both cross.
 """
 import json
-import os
 
 import numpy as np
 
 from scenarios.cutin import CutIn
 from scenarios.rearend import RearEnd
+from warpfrs.outputs import atomic_write
 
 PAPER_MEAN_LEAD = 0.76  # s
 
@@ -69,7 +69,5 @@ def sweep_record(pairs) -> dict:
 
 def write_json(path: str, record: dict) -> None:
     """Write ``record`` to ``path`` atomically."""
-    tmp = f"{path}.part"
-    with open(tmp, "w") as fh:
+    with atomic_write(path, "w") as fh:
         json.dump(record, fh, indent=1)
-    os.replace(tmp, path)

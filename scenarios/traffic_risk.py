@@ -100,7 +100,7 @@ def run_traffic(args, loop) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.recording
         if args.generate:
-            from scenarios.traffic.generate import generate
+            from predictor.data.simulation.generate import generate
 
             folder = os.path.join(tmp, "recording")
             generate(folder, 1, args.minutes, args.seed)

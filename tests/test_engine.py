@@ -6,11 +6,12 @@ import random_cases
 import reference
 from warpfrs import support
 from warpfrs.constraints import Constraints
-from warpfrs.engine import Engine, Vehicle
+from warpfrs.collision import Vehicle
+from warpfrs.engine import Engine
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import PredictedModel
-from warpfrs.propagate import propagate
+from warpfrs.frs import propagate
 
 CASES = 24
 

@@ -6,11 +6,11 @@ import random_cases
 import reference
 from test_cli_propagate import CASE, cli, write_case
 from warpfrs.constraints import Constraints
-from warpfrs.engine import Vehicle
+from warpfrs.collision import Vehicle
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel
-from warpfrs.propagate import propagate
+from warpfrs.frs import propagate
 
 
 def random_markov(rng, inputs):

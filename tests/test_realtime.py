@@ -8,12 +8,15 @@ import random_cases
 import reference
 from warpfrs import support
 from warpfrs.constraints import Constraints
-from warpfrs.engine import Engine, Vehicle, _box_args
+from warpfrs.collision import Vehicle
+from warpfrs.engine import Engine, box_args
 from warpfrs.errors import InputError
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
+from warpfrs.kernels import lattice
+from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import PredictedModel
-from warpfrs.propagate import propagate
+from warpfrs.frs import propagate
 from warpfrs.realtime import RealtimeFRS
 
 # RealtimeFRS arguments: the scatter kernel over the states with mass and over support regions (its
@@ -95,7 +98,7 @@ def test_scatter_over_boxes_of_several_vehicles(device):
     boxes in one launch of more threads than they need give each vehicle's own step."""
     grid = Grid(Axis(-2, 30, 2, "x"), Axis(-3, 3, 1, "y"), Axis(20, 26, 0.5, "vx"), Axis(-1, 1, 0.25, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
-    wp, T = engine.wp, engine.transfer
+    wp = engine.wp
     rng = np.random.default_rng(13)
     n, n_u = grid.size, engine.inputs.size
     p = np.zeros((2, 2, n), dtype=np.float32)
@@ -110,14 +113,14 @@ def test_scatter_over_boxes_of_several_vehicles(device):
         engine.normalisers(q[b], z[b])
     pw = wp.array(p, dtype=wp.float32, device=device)
     acc = wp.zeros((2, 2, 256), dtype=wp.float64, device=device)
-    S = T.Sources()
-    lo, size = zip(*(_box_args(wp, box) for box in boxes))
+    S = lattice.Sources()
+    lo, size = zip(*(box_args(wp, box) for box in boxes))
     S.lo, S.n = wp.array(lo, dtype=wp.vec4i, device=device), wp.array(size, dtype=wp.vec4i, device=device)
     counts = [support.box_size(box) for box in boxes]
     S.offsets = wp.array([0, counts[0], counts[0] + counts[1]], dtype=wp.int32, device=device)
     S.listed, S.list = 0, wp.zeros(1, dtype=wp.int32, device=device)
     S.sheared, S.x_start, S.y_start = 0, engine._no_rows, engine._no_rows
-    wp.launch(T.scatter, dim=(sum(counts) + 37, n_u), inputs=[engine.lattice, pw, q, z, acc, acc, 0, S],
+    wp.launch(step_kernels.scatter, dim=(sum(counts) + 37, n_u), inputs=[engine.lattice, pw, q, z, acc, acc, 0, S],
               device=device)
     for b in range(2):
         expected, _, _ = engine.run(q[b], p[b, 0].reshape(grid.shape), "scatter")

@@ -6,7 +6,7 @@ import pytest
 
 from scenarios import risk_loop, sweep
 from scenarios.cutin import CutIn
-from tests.test_scenarios_loop import RecordingPredictor
+from fake_predictor import RecordingPredictor
 from warpfrs import Axis, Grid
 from warpfrs.cli import main
 

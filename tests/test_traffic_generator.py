@@ -9,9 +9,9 @@ import pytest
 from predictor.data.highd import read_folder
 from predictor.data.highd_format import TRACKS_COLUMNS
 from predictor.data.road_frame import lane_bounds, to_road_frame
-from scenarios.traffic import recording
-from scenarios.traffic.road import FastRoad
-from scenarios.traffic.vehicles import Driver, HighwayCar
+from predictor.data.simulation import recording
+from predictor.data.simulation.road import FastRoad
+from predictor.data.simulation.vehicles import Driver, HighwayCar
 from warpfrs.cli import main
 
 MINUTES = 0.12  # 180 frames = 7.2 s of recording

@@ -23,7 +23,8 @@ import numpy as np
 from warpfrs import support
 from warpfrs.constraints import Constraints
 from warpfrs.device import init_warp, resolve_device
-from warpfrs.engine import BUCKETS, Engine, Vehicle
+from warpfrs.collision import Vehicle
+from warpfrs.engine import BUCKETS, Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
@@ -82,7 +83,7 @@ def first_launch(device: str, cache_dir: str) -> float:
 def one_step(device: str) -> None:
     """A complete 1-step FRS with collision, by the engine and by the real-time path (what a cold
     start has to compile)."""
-    from warpfrs.propagate import propagate
+    from warpfrs.frs import propagate
 
     engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
     propagate(bench_model(1), Initial(state=INITIAL_STATE), ego_plan(1, 0.4), engine=engine)
@@ -282,13 +283,12 @@ def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None, m
     acc = wp.zeros((1, 2, BUCKETS), dtype=wp.float64, device=dev)
     out = pair[0, 1]
     if kernel == "literal":
-        from warpfrs.kernels import literal
-        from warpfrs.models import gauss_legendre
+        from warpfrs.kernels import bvn, literal
 
         i = engine.inputs
         fields = (("weights", wp.float64), ("mean", wp.vec2d), ("std", wp.vec2d), ("rho", wp.float64))
         parts = [wp.array(np.asarray(getattr(mixture, name))[0], dtype=dtype, device=dev) for name, dtype in fields]
-        constants = [wp.vec2d(i.ax.lo, i.ay.lo), wp.vec2d(i.ax.step, i.ay.step), *gauss_legendre(dev)]
+        constants = [wp.vec2d(i.ax.lo, i.ay.lo), wp.vec2d(i.ax.step, i.ay.step), *(wp.array(v, dtype=wp.float64, device=dev) for v in bvn.gauss_legendre_genz())]
 
     def move():
         engine.normalisers(q[0], z[0])

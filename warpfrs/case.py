@@ -8,12 +8,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from warpfrs.constraints import Constraints
-from warpfrs.engine import MAPPINGS, Vehicle
+from warpfrs.collision import Vehicle
+from warpfrs.engine import MAPPINGS
 from warpfrs.errors import InputError
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
-from warpfrs.propagate import Result, propagate
+from warpfrs.frs import Result, propagate
 
 KEYS = {"grid", "inputs", "dt", "steps", "mapping", "constraints", "initial", "model", "vehicle", "ego"}
 REQUIRED = ("steps", "initial", "model", "ego")

@@ -1,77 +1,86 @@
-"""Command line: `warpfrs propagate | bench | data ... | predictor ... | <scenario commands>`.
+"""Command line: `warpfrs propagate | data ... | predictor ... | <scenario commands>`.
 
+Each command lives in the package it belongs to and is imported only when it runs (`COMMANDS`),
+so `warpfrs propagate` never loads torch and no package imports one above it at import time.
 Every handler returns an exit status. A user mistake (`InputError`, a missing file) ends the run
 with status 2 and one line on stderr, never a traceback and never a partial output file.
 """
 import argparse
-import os
+import importlib
 import sys
 
+from warpfrs import __version__
 from warpfrs.errors import InputError
+
+# command -> (module whose `register(sub, command, help)` adds its parser, one-line help)
+COMMANDS = {
+    "propagate": ("warpfrs.cli", "one FRS from a JSON case file, written as NPZ"),
+    "data": ("predictor.data.cli", "highD-format recordings and training samples"),
+    "predictor": ("predictor.cli", "train and evaluate the acceleration predictor"),
+    "cutin": ("scenarios.cli", "the paper's cut-in crash event: P_col(t) of both approaches"),
+    "sweep": ("scenarios.cli", "the paper's 33 cut-in events: time to 20% and the mean lead"),
+    "rearend": ("scenarios.cli", "rear-end event: the leader brakes hard (--sweep: gaps x decelerations)"),
+    "traffic": ("scenarios.cli", "false alarms: the loop over every ego/neighbour pair of a recording"),
+}
+DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
+
+
+def command_parser(sub, command: str, help: str) -> argparse.ArgumentParser:
+    """The parser of one command, with `help` as its one line in `warpfrs --help` and its description."""
+    return sub.add_parser(command, help=help.replace("%", "%%"), description=help)
+
+
+def add_device(parser) -> None:
+    """The `--device` option every command that runs kernels or models shares."""
+    parser.add_argument("--device", default="auto", help=DEVICE_HELP)
 
 
 def cmd_propagate(args) -> int:
     """Validate the case, pick the device, run the FRS, write the NPZ, print P_col."""
     from warpfrs.case import Case
     from warpfrs.device import resolve_device
+    from warpfrs.outputs import check_output
 
+    check_output(args.out, "-o", ".npz", inputs=[args.case])
     case = Case.load(args.case)
-    folder = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(folder):
-        raise InputError(f"-o: folder {folder} does not exist")
     device = resolve_device(args.device)
     result = case.run(device=device, kernel=args.kernel)
-    result.save(args.output)
+    result.save(args.out)
     steps = " ".join(f"{p:.4f}" for p in result.collision_step)
     print(f"collision probability {result.collision:.6f} (per step: {steps}); "
-          f"outside {result.outside[-1]:.2e}; wrote {args.output}")
+          f"outside {result.outside[-1]:.2e}; wrote {args.out}")
     return 0
 
 
-def cmd_bench(args) -> int:
-    """Time the kernels on the paper grid against a scipy CSR peer."""
-    from warpfrs.bench import run_bench
-
-    return run_bench(args)
-
-
-def add_engine_commands(sub) -> None:
-    p = sub.add_parser("propagate", help="one FRS from a JSON case file, written as NPZ")
-    p.add_argument("case", help="case file (JSON, DESIGN.md section 4)")
-    p.add_argument("-o", "--output", required=True, help="output .npz")
-    p.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default auto)")
+def register(sub, command: str, help: str) -> None:
+    """The engine's own command, `propagate`."""
+    p = command_parser(sub, command, help)
+    p.add_argument("case", help="case file (JSON; its keys: docs/engine.md, 'The case file')")
+    p.add_argument("-o", "--out", required=True, help="output .npz")
+    add_device(p)
     p.add_argument("--kernel", default="scatter", choices=("scatter", "gather"),
                    help="scatter: atomic adds (default); gather: deterministic")
     p.set_defaults(func=cmd_propagate)
-    b = sub.add_parser("bench", help="kernel timings on the paper grid, with peers")
-    b.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default auto)")
-    b.add_argument("--steps", type=int, default=5, help="FRS steps (default 5)")
-    b.add_argument("--repeat", type=int, default=5, help="timed repetitions (median reported)")
-    b.add_argument("--vehicles", type=int, default=64, help="vehicles in the batched row (default 64)")
-    b.add_argument("--json", help="also write the numbers to this JSON file")
-    b.set_defaults(func=cmd_bench)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser; subcommands of other packages register themselves (lazy heavy imports)."""
-    from predictor import cli as predictor_cli
-    from predictor.data import cli as data_cli
-    from scenarios import cli as scenarios_cli
-
-    ap = argparse.ArgumentParser(prog="warpfrs", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="command", required=True)
-    add_engine_commands(sub)
-    data = sub.add_parser("data", help="highD-format recordings and training samples")
-    data_sub = data.add_subparsers(dest="data_command", required=True)
-    scenarios_cli.register_data(data_sub)
-    data_cli.register_data(data_sub)
-    predictor_cli.register(sub)
-    scenarios_cli.register(sub)
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser; only the command named in `argv` is imported and fully registered."""
+    argv = sys.argv[1:] if argv is None else argv
+    wanted = next((a for a in argv if not a.startswith("-")), None)
+    ap = argparse.ArgumentParser(prog="warpfrs", description="Prediction-based collision risk for highway "
+                                 "driving: stochastic forward reachable sets in NVIDIA Warp.")
+    ap.add_argument("--version", action="version", version=f"warpfrs {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for command, (module, help) in COMMANDS.items():
+        if command == wanted:
+            importlib.import_module(module).register(sub, command, help)
+        else:
+            sub.add_parser(command, help=help.replace("%", "%%"), add_help=False)
     return ap
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (InputError, FileNotFoundError) as exc:

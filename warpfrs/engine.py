@@ -5,34 +5,22 @@ distribution K steps with the box probabilities of an input model, keeping the e
 sum(p[k]) + outside[k] = 1 (outside is cumulative; stuck[k] is the mass that could not move in the
 move into step k). `collision` sums the FRS over the cells that overlap the ego's planned boxes.
 """
-from dataclasses import dataclass
-
 import numpy as np
 
 from warpfrs import support
+from warpfrs.collision import Vehicle, half_extents
 from warpfrs.constraints import Constraints
 from warpfrs.device import init_warp
 from warpfrs.errors import InputError
 from warpfrs.grid import Grid, Inputs
+from warpfrs.kernels import collision as collision_kernels
+from warpfrs.kernels import lattice, reductions
+from warpfrs.kernels import steps as step_kernels
 
 MAPPINGS = ("split", "nearest")
 KERNELS = ("scatter", "gather")
 CHUNK = 1024  # states per partial sum in the deterministic reductions
 BUCKETS = 256  # addresses the scatter kernels spread their outside / stuck atomics over
-
-
-@dataclass(frozen=True)
-class Vehicle:
-    """A rectangle aligned with the road: length along x, width along y (m)."""
-
-    length: float = 4.0
-    width: float = 2.0
-
-    def __post_init__(self):
-        for key in ("length", "width"):
-            value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
-                raise InputError(f"vehicle.{key}: must be a positive number, got {value!r}")
 
 
 class Engine:
@@ -45,21 +33,18 @@ class Engine:
         if not isinstance(dt, (int, float)) or isinstance(dt, bool) or not np.isfinite(dt) or dt <= 0:
             raise InputError(f"dt: must be a positive number, got {dt!r}")
         self.wp = init_warp()
-        from warpfrs.kernels import transfer
-
-        self.transfer = transfer
         self.grid, self.inputs, self.constraints = grid, inputs, constraints
         self.dt, self.mapping, self.device = float(dt), mapping, device
         self.lattice = self._lattice()
+        self.tables = {}  # device tables an input model derives from the lattice alone (its last set)
         self._admissible = self._admissible_host = None
-        self._mixing = {}  # the Markov mixing's priorities and normaliser, for the last (gamma, prio)
         self._no_list = self.wp.zeros(1, dtype=self.wp.int32, device=device)  # placeholders in Sources
         self._no_box = self.wp.zeros(1, dtype=self.wp.vec4i, device=device)
         self._no_rows = self.wp.zeros((1, 1), dtype=self.wp.int32, device=device)
 
     def _lattice(self):
         wp, g, c = self.wp, self.grid, self.constraints
-        L = self.transfer.Lattice()
+        L = lattice.Lattice()
         L.lo = wp.vec4(*(a.lo for a in g.axes))
         L.step = wp.vec4(*(a.step for a in g.axes))
         L.n = wp.vec4i(*g.shape)
@@ -85,7 +70,7 @@ class Engine:
         if self._admissible is None:
             wp, g = self.wp, self.grid
             table = wp.zeros((self.inputs.size, g.vx.n, g.vy.n), dtype=wp.int32, device=self.device)
-            wp.launch(self.transfer.admissibility, dim=table.shape, inputs=[self.lattice, table], device=self.device)
+            wp.launch(step_kernels.admissibility, dim=table.shape, inputs=[self.lattice, table], device=self.device)
             self._admissible = table.reshape((self.inputs.size, g.vx.n * g.vy.n))
         return self._admissible
 
@@ -105,7 +90,7 @@ class Engine:
         """
         if kernel not in KERNELS:
             raise InputError(f"kernel: unknown kernel {kernel!r}; expected one of {', '.join(KERNELS)}")
-        wp, T, L, dev = self.wp, self.transfer, self.lattice, self.device
+        wp, L, dev = self.wp, self.lattice, self.device
         steps, n_u = q.shape
         assert n_u == self.inputs.size, "q must have one column per input"
         n = self.grid.size
@@ -129,9 +114,9 @@ class Engine:
                                   out_acc, stuck_acc, k, [box[k]])
             else:
                 self.gather_step(p[k], q[k], z[k], p[k + 1], box[k + 1])
-                src_lo, src_n = _box_args(wp, box[k])
+                src_lo, src_n = box_args(wp, box[k])
                 size = support.box_size(box[k])
-                wp.launch(T.leak, dim=size, inputs=[L, p[k], q[k], z[k], src_lo, src_n, leak_out, leak_stuck],
+                wp.launch(step_kernels.leak, dim=size, inputs=[L, p[k], q[k], z[k], src_lo, src_n, leak_out, leak_stuck],
                           device=dev)
                 outside[k + 1] = self._deterministic_sum(leak_out, size, partial)
                 stuck[k + 1] = self._deterministic_sum(leak_stuck, size, partial)
@@ -147,7 +132,7 @@ class Engine:
         g = self.grid
         if z is None:
             z = wp.zeros((q.shape[0], g.vx.n * g.vy.n), dtype=wp.float32, device=self.device)
-        wp.launch(self.transfer.normaliser, dim=z.shape, inputs=[self.admissible_device(), q, z], device=self.device)
+        wp.launch(step_kernels.normaliser, dim=z.shape, inputs=[self.admissible_device(), q, z], device=self.device)
         return z
 
     def scatter_step(self, p, q, z, outside, stuck, k: int, boxes: list) -> None:
@@ -158,7 +143,7 @@ class Engine:
         on the CPU, where each of a state's 63 empty threads costs ~13 ns, the states with mass.
         """
         sources, count = self.sources(p[:, k], boxes)
-        self.wp.launch(self.transfer.scatter, dim=(count, self.inputs.size), device=self.device,
+        self.wp.launch(step_kernels.scatter, dim=(count, self.inputs.size), device=self.device,
                        inputs=[self.lattice, p, q, z, outside, stuck, k, sources])
 
     def sources(self, p_k, boxes: list) -> tuple:
@@ -166,7 +151,7 @@ class Engine:
         (from `boxes`) on CUDA, where empty threads are cheap and a list would cost a
         device-to-host sync; the list of states with mass on the CPU, or where no box is given."""
         wp, dev = self.wp, self.device
-        S = self.transfer.Sources()
+        S = lattice.Sources()
         S.sheared, S.x_start, S.y_start = 0, self._no_rows, self._no_rows
         if dev == "cpu" or any(box is None for box in boxes):
             lists = [np.flatnonzero(row) for row in p_k.numpy()]
@@ -174,7 +159,7 @@ class Engine:
             S.listed, S.list = 1, wp.array(np.concatenate(lists).astype(np.int32), dtype=wp.int32, device=dev)
             S.lo = S.n = self._no_box
         else:
-            lo, n = zip(*(_box_args(wp, box) for box in boxes))
+            lo, n = zip(*(box_args(wp, box) for box in boxes))
             S.lo = wp.array(lo, dtype=wp.vec4i, device=dev)
             S.n = wp.array(n, dtype=wp.vec4i, device=dev)
             counts = [support.box_size(box) for box in boxes]
@@ -185,72 +170,13 @@ class Engine:
 
     def gather_step(self, p_k, q_k, z, p_next, next_box: tuple) -> None:
         """One move by the gather kernel into p_next, over the target cells in `next_box`."""
-        wp, T, L, dev = self.wp, self.transfer, self.lattice, self.device
-        lo, n = _box_args(wp, next_box)
-        wp.launch(T.gather, dim=support.box_size(next_box), inputs=[L, p_k, q_k, z, p_next, lo, n], device=dev)
-
-    def run_markov(self, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: float, steps: int):
-        """The Markov baseline: p0 on input u0, then `steps` moves of mixing and transport.
-
-        Returns (p, outside, stuck, q): p the state marginal (K + 1, n_states) Warp array; q the
-        input marginal after each move's mixing, (K, n_u) NumPy.
-        """
-        wp, dev, L = self.wp, self.device, self.lattice
-        from warpfrs.kernels import markov
-
-        n, n_u = self.grid.size, self.inputs.size
-        nvx, nvy = self.grid.vx.n, self.grid.vy.n
-        cells = np.flatnonzero(p0)
-        joint = wp.zeros(n * n_u, dtype=wp.float32, device=dev)
-        unused = [wp.empty(0, dtype=dtype, device=dev) for dtype in (wp.float64, wp.int32, wp.int32)]  # (real-time)
-        wp.launch(self.transfer.place, dim=len(cells), device=dev, inputs=[
-            joint, wp.array((cells * n_u + u0).astype(np.int32), dtype=wp.int32, device=dev),
-            wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev), *unused])
-        mixed = wp.empty(n * n_u, dtype=wp.float32, device=dev)
-        joint_next = wp.empty(n * n_u, dtype=wp.float32, device=dev)
-        key = (float(gamma), prio.astype(np.float32).tobytes())
-        if key not in self._mixing:  # depends on the lattice, gamma and the priorities only
-            prio_w = wp.array(prio.astype(np.float32), dtype=wp.float32, device=dev)
-            norm = wp.zeros((nvx * nvy, n_u), dtype=wp.float32, device=dev)
-            wp.launch(markov.mixing_normaliser, dim=(nvx, nvy, n_u), inputs=[L, prio_w, float(gamma), norm],
-                      device=dev)
-            self._mixing = {key: (prio_w, norm, norm.numpy()[:, 0].reshape(nvx, nvy) <= 0)}
-        prio_w, norm, stuck_cells = self._mixing[key]
-        p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
-        outside = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
-        stuck = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
-        chunks = (n + CHUNK - 1) // CHUNK
-        partial = wp.zeros((chunks, n_u), dtype=wp.float64, device=dev)
-        q = np.zeros((steps, n_u))
-        box = support.boxes(self.grid, self.inputs, self.dt, support.initial_box(p0), [stuck_cells] * steps)
-        lo, size = _box_args(wp, box[0])
-        wp.launch(markov.state_marginal, dim=support.box_size(box[0]), inputs=[L, joint, n_u, p[0], lo, size],
-                  device=dev)
-        for k in range(steps):
-            sources, count = self.sources(p[k].reshape((1, n)), [box[k]])
-            dim = (count, n_u)
-            # joint_next is free until the move: it holds the half-mixed values meanwhile
-            wp.launch(markov.mix_ay, dim=dim, inputs=[L, joint, p[k], norm, float(gamma), joint_next, sources],
-                      device=dev)
-            wp.launch(markov.mix_ax, dim=dim, device=dev,
-                      inputs=[L, joint, p[k], norm, prio_w, float(gamma), joint_next, mixed, sources])
-            chunks = (count + CHUNK - 1) // CHUNK
-            wp.launch(markov.input_marginal, dim=(chunks, n_u), device=dev,
-                      inputs=[L, mixed, n_u, CHUNK, count, sources, partial])
-            q[k] = partial.numpy()[:chunks].sum(axis=0)
-            next_lo, next_size = _box_args(wp, box[k + 1])
-            wp.launch(markov.clear_box, dim=support.box_size(box[k + 1]),
-                      inputs=[joint_next, n_u, L, next_lo, next_size], device=dev)
-            wp.launch(markov.move, dim=dim, device=dev,
-                      inputs=[L, mixed, norm, n_u, joint_next, outside, stuck, k + 1, sources])
-            joint, joint_next = joint_next, joint
-            wp.launch(markov.state_marginal, dim=support.box_size(box[k + 1]), device=dev,
-                      inputs=[L, joint, n_u, p[k + 1], next_lo, next_size])
-        return p, np.cumsum(outside.numpy().sum(axis=1)), stuck.numpy().sum(axis=1), q
+        wp, L, dev = self.wp, self.lattice, self.device
+        lo, n = box_args(wp, next_box)
+        wp.launch(step_kernels.gather, dim=support.box_size(next_box), inputs=[L, p_k, q_k, z, p_next, lo, n], device=dev)
 
     def _deterministic_sum(self, values, count: int, partial) -> float:
         chunks = (count + CHUNK - 1) // CHUNK
-        self.wp.launch(self.transfer.chunk_sum, dim=chunks, inputs=[values, count, CHUNK, partial],
+        self.wp.launch(reductions.chunk_sum, dim=chunks, inputs=[values, count, CHUNK, partial],
                        device=self.device)
         return float(np.sum(partial.numpy()[:chunks]))
 
@@ -259,7 +185,7 @@ class Engine:
         wp = self.wp
         g = self.grid
         marginal = wp.zeros((p.shape[0], g.x.n * g.y.n), dtype=wp.float32, device=self.device)
-        wp.launch(self.transfer.position_marginal, dim=marginal.shape,
+        wp.launch(reductions.position_marginal, dim=marginal.shape,
                   inputs=[p, g.vx.n * g.vy.n, marginal], device=self.device)
         return marginal
 
@@ -272,13 +198,13 @@ class Engine:
         steps = marginal.shape[0] - 1
         assert ego_positions.shape == (steps, 2), "one ego position per step"
         p_step = wp.zeros(steps, dtype=wp.float32, device=self.device)
-        wp.launch(self.transfer.collision_sum, dim=steps, device=self.device, inputs=[
+        wp.launch(collision_kernels.collision_sum, dim=steps, device=self.device, inputs=[
             self.lattice, marginal, wp.array(ego_positions.astype(np.float32), dtype=wp.vec2, device=self.device),
-            (vehicle.length + ego.length) / 2, (vehicle.width + ego.width) / 2, p_step])
+            *half_extents(vehicle, ego), p_step])
         return p_step.numpy().astype(np.float64)
 
 
-def _box_args(wp, box: tuple) -> tuple:
+def box_args(wp, box: tuple) -> tuple:
     """A support box as the (lo, n) vectors the kernels take."""
     lo, hi = box
     return wp.vec4i(*(int(v) for v in lo)), wp.vec4i(*(int(v) for v in hi - lo + 1))

@@ -12,7 +12,7 @@ graph, recaptured only when the regions outgrow the launch sizes it was captured
 Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default on
 CUDA) and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the
 states with mass). On CUDA the factored kernel leaves its first moves (two for one vehicle, one
-for a batch) to one scatter launch each over the still small regions (`transfer.scatter_region`),
+for a batch) to one scatter launch each over the still small regions (`steps.scatter_region`),
 which costs less than two gathers. On the CPU the default, `auto`, picks per move: a narrow
 mixture (the shipped predictor's are) keeps the support far inside the region, where the scatter
 over the states with mass is cheaper; a wide one fills it, where the factored step is.
@@ -26,10 +26,14 @@ with the engine's exact boxes, so the answer never depends on the shortcut.
 import numpy as np
 
 from warpfrs import support
-from warpfrs.engine import BUCKETS, Engine, Vehicle
+from warpfrs.collision import Vehicle, half_extents
+from warpfrs.engine import BUCKETS, Engine
 from warpfrs.errors import InputError
 from warpfrs.initial import Initial, point_cells
-from warpfrs.models import PredictedModel, launch_box_probabilities
+from warpfrs.kernels import collision as collision_kernels
+from warpfrs.kernels import lattice, reductions, staging
+from warpfrs.kernels import steps as step_kernels
+from warpfrs.models import BoxIntegrals, PredictedModel
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter", "auto")
@@ -58,7 +62,7 @@ class RealtimeFRS:
         rather than the states with mass; the tests use it to run that launch on the CPU.
         run: cells per thread of the factored step (see `factored.specialised`); by default
         `RUN_ONE` for one vehicle, `RUN_MANY` for a batch. scatter_moves: how many first moves the
-        factored kernel runs as one thread per transfer with atomics (`transfer.scatter_region`),
+        factored kernel runs as one thread per transfer with atomics (`steps.scatter_region`),
         one launch instead of two where the regions are still small; by default on CUDA
         `SCATTER_ONE` for one vehicle, `SCATTER_MANY` for a batch, none on the CPU."""
         on_cpu = engine.device == "cpu"
@@ -77,8 +81,7 @@ class RealtimeFRS:
         self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
         vehicle, ego = self.vehicle, self.ego_size
-        self.half_length = (vehicle.length + ego.length) / 2
-        self.half_width = (vehicle.width + ego.width) / 2
+        self.half_length, self.half_width = half_extents(vehicle, ego)
         wp, dev = engine.wp, engine.device
         self.wp = wp
         B, K, n, n_u = batch, steps, engine.grid.size, engine.inputs.size
@@ -97,9 +100,10 @@ class RealtimeFRS:
             "mid_lo": (wp.vec4i, (K, B)), "mid_n": (wp.vec4i, (K, B)), "mid_offsets": (wp.int32, (K, B + 1)),
             "runs": (wp.int32, (K + 1, B + 1)), "mid_runs": (wp.int32, (K, B + 1))})
         self.q = wp.zeros((B * K, n_u), dtype=wp.float32, device=dev)
+        self._boxes = BoxIntegrals(engine.inputs, B * K, modes, dev)
         self.z = wp.zeros((B * K, nvel), dtype=wp.float32, device=dev)
         self.p = wp.zeros((B, K + 1, n), dtype=wp.float32, device=dev)
-        # read back as one block (`transfer.read_back`): P_k, the stuck mass of each step, unforeseen
+        # read back as one block (`staging.read_back`): P_k, the stuck mass of each step, unforeseen
         # stuck cells per step
         self.summary = wp.zeros((B, 3 * K), dtype=wp.float64, device=dev)
         self._summary_flat = self.summary.reshape((B * 3 * K,))
@@ -269,7 +273,7 @@ class RealtimeFRS:
         """The kernels' Sources struct over step k's regions, or (mid) the factored kernel's mid
         regions of the move from step k: x and vx of step k's region, y and vy of step k + 1's."""
         views = self._in.views
-        S = self.engine.transfer.Sources()
+        S = lattice.Sources()
         prefix = "mid_" if mid else "box_"
         S.lo, S.n = views[prefix + "lo"][k], views[prefix + "n"][k]
         S.offsets = views["mid_offsets" if mid else "offsets"][k]
@@ -280,7 +284,7 @@ class RealtimeFRS:
     def _all_regions(self):
         """Every step's regions in one Sources struct, row k * B + b (for the collision sums)."""
         views, B, K = self._in.views, self.batch, self.steps
-        S = self.engine.transfer.Sources()
+        S = lattice.Sources()
         S.lo, S.n = views["box_lo"].reshape(((K + 1) * B,)), views["box_n"].reshape(((K + 1) * B,))
         S.offsets, S.listed, S.list = views["offsets"][0], 0, self.engine._no_list
         S.sheared = 1
@@ -290,7 +294,7 @@ class RealtimeFRS:
 
     def _launch(self) -> None:
         e, wp = self.engine, self.wp
-        T, L, dev = e.transfer, e.lattice, e.device
+        L, dev = e.lattice, e.device
         B, K, n_u = self.batch, self.steps, e.inputs.size
         v, staged = self._in.views, self._in.staged
         scatters = self.kernel != "factored"
@@ -298,9 +302,9 @@ class RealtimeFRS:
             for arr in (self.p, self.outside, self.stuck):
                 arr.zero_()
         words = self._in.words
-        wp.launch(T.place, dim=max(B * MAX_CELLS, self.summary.size, words[0].size), device=dev,
+        wp.launch(staging.place, dim=max(B * MAX_CELLS, self.summary.size, words[0].size), device=dev,
                   inputs=[self._p_flat, staged["cell_index"], staged["cell_mass"], self._summary_flat, *words])
-        launch_box_probabilities(v["weights"], v["mean"], v["std"], v["rho"], e.inputs, self.q)
+        self._boxes.launch(v["weights"], v["mean"], v["std"], v["rho"], self.q)
         if self.kernel == "scatter":
             e.normalisers(self.q, self.z)
         else:  # Z and the factored step's shares (and the first scatter move's target cleared)
@@ -316,11 +320,11 @@ class RealtimeFRS:
                 self._scatter_step(k, q, z)
         if self.kernel != "scatter":
             self._unforeseen()
-        wp.launch(T.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
+        wp.launch(collision_kernels.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
                   inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.summary])
         if scatters:
-            wp.launch(T.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.summary], device=dev)
-        wp.launch(T.read_back, dim=self.summary.size, inputs=[self._summary_flat, self._summary_out], device=dev)
+            wp.launch(reductions.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.summary], device=dev)
+        wp.launch(staging.read_back, dim=self.summary.size, inputs=[self._summary_flat, self._summary_out], device=dev)
 
     def _factored_now(self, k: int) -> bool:
         """Whether move k runs the factored step. "auto" (the CPU) compares the two costs measured
@@ -359,13 +363,13 @@ class RealtimeFRS:
             sources = rows = self._sizes("cells", k)
             if then > 0:  # and rows of threads enough to clear that target in one pass
                 rows += -(-self._sizes("cells", then) // e.inputs.size)
-            wp.launch(e.transfer.scatter_region, dim=(rows, e.inputs.size), device=e.device,
+            wp.launch(step_kernels.scatter_region, dim=(rows, e.inputs.size), device=e.device,
                       inputs=[e.lattice, self.p, q, z, k, self._sources(k), sources, self._sources(max(then, 0)), then,
                               rows, self.summary])
         elif not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
             e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
         else:
-            wp.launch(e.transfer.scatter, dim=(self._sizes("cells", k), e.inputs.size), device=e.device,
+            wp.launch(step_kernels.scatter, dim=(self._sizes("cells", k), e.inputs.size), device=e.device,
                       inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k)])
 
 

@@ -1,17 +1,34 @@
-"""`warpfrs data ...` subcommands owned by the predictor's data package (sample extraction).
+"""`warpfrs data ...`: simulated recordings, training samples and statistics (the data pipeline).
 
 Handlers import heavy packages lazily.
 """
+import argparse
+
+from warpfrs.cli import command_parser
 
 
-def register_data(data_sub):
-    """Add `warpfrs data ...` subcommands owned by the predictor package."""
+def register(sub, command: str, help: str):
+    """Add `warpfrs data generate | extract | stats`."""
+    data = command_parser(sub, command, help)
+    data_sub = data.add_subparsers(dest="data_command", required=True)
+    p = data_sub.add_parser(
+        "generate", help="simulate highway traffic with highway-env, write highD-format recordings")
+    p.add_argument("-o", "--out", required=True, help="output folder for NN_tracks.csv, ...")
+    p.add_argument("--recordings", type=int, default=1, help="number of recordings (default 1)")
+    p.add_argument("--minutes", type=float, default=15.0,
+                   help="recorded minutes per recording (default 15)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="recordings simulated in parallel (default 1)")
+    p.set_defaults(func=_generate)
+
     p = data_sub.add_parser("extract", help="training samples (NPZ) from highD-format recordings")
     p.add_argument("folders", nargs="+", metavar="DIR", help="folders of NN_tracks.csv, ...")
     p.add_argument("-o", "--out", required=True, help="output .npz file")
     p.add_argument("--split", choices=("train", "val", "test"),
                    help="keep the vehicles of this split only (80/10/10 by vehicle)")
-    p.add_argument("--balance", action="store_true", help="equal numbers of keep/left/right")
+    p.add_argument("--balance", action=argparse.BooleanOptionalAction, default=True,
+                   help="equal numbers of keep / left / right samples (default on)")
     p.add_argument("--seed", type=int, default=0, help="seed of the split and the draw (default 0)")
     p.add_argument("--stride", type=int, default=1,
                    help="frames between sample times (default 1: every 25 Hz frame)")
@@ -22,21 +39,43 @@ def register_data(data_sub):
     p.set_defaults(func=_stats)
 
 
-def _extract(args) -> int:
-    """Handler of `warpfrs data extract`: writes the NPZ atomically (no partial file on error)."""
+def _generate(args) -> int:
+    """Handler of `warpfrs data generate`."""
     import os
 
+    from warpfrs.errors import InputError
+
+    if args.recordings < 1:
+        raise InputError(f"--recordings must be at least 1, got {args.recordings}")
+    if not args.minutes > 0:
+        raise InputError(f"--minutes must be positive, got {args.minutes}")
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise InputError(f"--out {args.out} exists and is not a folder")
+    from predictor.data.simulation.generate import generate
+
+    results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs)
+    vehicles = sum(r["vehicles"] for r in results)
+    crashes = sum(r["crashes"] for r in results)
+    print(f"wrote {len(results)} recordings ({vehicles} vehicles, {crashes} crashes removed) "
+          f"to {args.out}")
+    return 0
+
+
+def _extract(args) -> int:
+    """Handler of `warpfrs data extract`: writes the NPZ atomically (no partial file on error)."""
     import numpy as np
 
     from predictor.data.samples import LABELS, extract
+    from warpfrs.outputs import atomic_write, check_output
 
+    out = check_output(args.out if args.out.endswith(".npz") else args.out + ".npz", "-o", ".npz",
+                       inputs=args.folders)
     arrays = extract(args.folders, split=args.split, balance=args.balance, seed=args.seed,
                      stride=args.stride)
-    out = args.out if args.out.endswith(".npz") else args.out + ".npz"
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    tmp = out[:-4] + ".partial.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, out)
+    with atomic_write(out) as fh:
+        np.savez(fh, **arrays)
     counts = np.bincount(arrays["label"], minlength=len(LABELS))
     print(f"wrote {len(arrays['label'])} samples to {out} ("
           + ", ".join(f"{name} {c}" for name, c in zip(LABELS, counts)) + ")")

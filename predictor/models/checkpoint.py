@@ -42,11 +42,12 @@ def to_tuple(v):
     return tuple(to_tuple(x) for x in v) if isinstance(v, (list, tuple)) else v
 
 
-def save(model: nn.Module, path: str | os.PathLike, meta: dict | None = None) -> None:
-    """Write `model` (one of `MODELS`) with its config and `meta` (plain data: numbers, strings, lists)."""
+def save(model: nn.Module, path, meta: dict | None = None) -> None:
+    """Write `model` (one of `MODELS`) with its config and `meta` (plain data: numbers, strings, lists)
+    to `path` (a file name or an open binary file)."""
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     torch.save({"format": FORMAT, "model": model.name, "config": dataclasses.asdict(model.cfg),
-                "state_dict": state, "meta": meta or {}}, os.fspath(path))
+                "state_dict": state, "meta": meta or {}}, path if hasattr(path, "write") else os.fspath(path))
 
 
 def load(path: str | os.PathLike, expect: str | None = None, device="cpu") -> tuple[nn.Module, dict]:

@@ -10,7 +10,7 @@ Under input u = (ax, ay) the longitudinal pair (x, vx) moves with ax alone and t
   move lands on it.
 Per target cell that is 7 x 2 source reads, each spread over the 9 ax rows by one vector of
 shares, then 9 x 2 reads of h, instead of 63 x 4 atomic adds; the result does not depend on
-thread order. It is the same step as `transfer.scatter`; off-grid shares are not tallied (the
+thread order. It is the same step as `steps.scatter`; off-grid shares are not tallied (the
 real-time path reads only P_k), stuck mass is. `specialised` builds the step kernels, and the
 normaliser that writes the shares, for one input shape; a thread computes a run of cells.
 
@@ -22,7 +22,7 @@ cell of its axis (`landing`).
 import numpy as np
 import warp as wp
 
-from warpfrs.kernels.transfer import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre,
+from warpfrs.kernels.lattice import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre,
                                       clear_region, first_source, flat, in_row, snapped, sped, velocity_rows)
 
 wp.set_module_options({"enable_backward": False})
@@ -175,7 +175,7 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         ay rows, velocity cells); and the shares c[((r n_ay + ib) n_ax + a) V + v] = q[r, (a, ib)]
         / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step kernels index flat
         arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing). When the first
-        move scatters onto the regions `clear` (`transfer.scatter_region`; clear_step >= 0), the
+        move scatters onto the regions `clear` (`steps.scatter_region`; clear_step >= 0), the
         launch has one row more, whose threads zero p[b, clear_step] over them instead, so that
         no thread waits on both jobs."""
         r, ib, v = wp.tid()

@@ -9,7 +9,8 @@ elsewhere. Z comes from the normaliser as in the engine. It exists to measure wh
 import warp as wp
 
 from warpfrs.kernels.bvn import input_corner
-from warpfrs.kernels.transfer import Lattice, Sources, covered, source, transfer
+from warpfrs.kernels.lattice import Lattice, Sources, covered, source
+from warpfrs.kernels.steps import transfer
 
 wp.set_module_options({"enable_backward": False})
 
@@ -20,7 +21,7 @@ def literal_scatter(L: Lattice, p: wp.array3d(dtype=float), weights: wp.array(dt
                     a_lo: wp.vec2d, a_step: wp.vec2d, gl_x: wp.array(dtype=wp.float64),
                     gl_w: wp.array(dtype=wp.float64), z: wp.array3d(dtype=float),
                     outside: wp.array3d(dtype=wp.float64), stuck: wp.array3d(dtype=wp.float64), k: int, S: Sources):
-    """`transfer.scatter` of one vehicle's step k with q(u) integrated in the thread from the
+    """`steps.scatter` of one vehicle's step k with q(u) integrated in the thread from the
     step's mixture (weights, mean, std, rho per maneuver)."""
     t, u = wp.tid()
     if covered(S, t):

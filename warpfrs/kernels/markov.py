@@ -16,7 +16,7 @@ Buffers are only written and read inside the current box, so only the box a move
 """
 import warp as wp
 
-from warpfrs.kernels.transfer import (Lattice, Sources, admissible, box_cell, centre, deposit, flat, input_accel,
+from warpfrs.kernels.lattice import (Lattice, Sources, admissible, box_cell, centre, deposit, flat, input_accel,
                                       source, targets)
 
 wp.set_module_options({"enable_backward": False})

@@ -9,7 +9,7 @@ The peer's values assume q > 0 on every admissible input (true for the benchmark
 """
 import warp as wp
 
-from warpfrs.kernels.transfer import Lattice, admissible, cell, centre, corner, input_accel, targets
+from warpfrs.kernels.lattice import Lattice, admissible, cell, centre, corner, input_accel, targets
 
 wp.set_module_options({"enable_backward": False})
 

@@ -1,15 +1,15 @@
 """The Python API of one FRS run: `propagate(...) -> Result`, mirroring `warpfrs propagate`."""
-import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from warpfrs.constraints import Constraints
-from warpfrs.engine import Engine, Vehicle
+from warpfrs.collision import Vehicle
+from warpfrs.engine import Engine
 from warpfrs.errors import InputError
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
+from warpfrs.outputs import atomic_write
 
 
 @dataclass
@@ -27,16 +27,9 @@ class Result:
 
     def save(self, path: str) -> None:
         """Write the NPZ of DESIGN.md section 4 atomically (no partial file on failure)."""
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npz.part")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, p=self.p, outside=self.outside, stuck=self.stuck, q=self.q,
-                         collision_step=self.collision_step, collision=np.float64(self.collision))
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        with atomic_write(path) as fh:
+            np.savez(fh, p=self.p, outside=self.outside, stuck=self.stuck, q=self.q,
+                     collision_step=self.collision_step, collision=np.float64(self.collision))
 
 
 def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid: Grid = None,

@@ -9,8 +9,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from scenarios.traffic.highd_writer import write_recording
-from scenarios.traffic.recording import FRAME_RATE, draw_layout, simulate
+from predictor.data.simulation.highd_writer import write_recording
+from predictor.data.simulation.recording import FRAME_RATE, draw_layout, simulate
 
 
 def generate_one(out_dir: str, recording: int, seed_seq, minutes: float, tick=None) -> dict:

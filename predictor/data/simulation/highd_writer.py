@@ -20,7 +20,7 @@ import numpy as np
 
 from predictor.data.highd_format import (LOWER, RECORDING_META_COLUMNS, TRACKS_COLUMNS,
                                          TRACKS_META_COLUMNS, UPPER, file_names)
-from scenarios.traffic.recording import ENTRY, FRAME_RATE, LANE_WIDTH, SECTION
+from predictor.data.simulation.recording import ENTRY, FRAME_RATE, LANE_WIDTH, SECTION
 
 TOP = 8.0     # m, y of the first upper marking in the image
 MEDIAN = 2.0  # m between the two carriageways' inner markings

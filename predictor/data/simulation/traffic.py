@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.traffic.road import FastRoad
-from scenarios.traffic.vehicles import Driver, HighwayCar, HighwayTruck
+from predictor.data.simulation.road import FastRoad
+from predictor.data.simulation.vehicles import Driver, HighwayCar, HighwayTruck
 
 MAX_WAITING = 20       # arrivals queued at the entry before new ones are dropped
 EXIT_MARGIN = 10.0     # m before the road's end where vehicles leave

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.traffic.traffic import CarriagewayConfig, CarriagewaySim
+from predictor.data.simulation.traffic import CarriagewayConfig, CarriagewaySim
 
 FRAME_RATE = 25       # Hz, highD's, and the simulation's step
 SECTION = 420.0       # m of road in view

@@ -1,0 +1,156 @@
+"""The Markov-chain baseline (Althoff, Stursberg and Buss 2009) as an input model on the engine.
+
+A joint chain over (state, input): it starts with all of p0 on the input cell nearest to the
+measured acceleration, and each move first mixes the inputs of every state with Althoff's rule
+1 / ((i - j)^2 + gamma) on each input axis (normalised over the admissible inputs, weighted by a
+free-driving priority), then moves every (state, input) pair by the engine's transitions,
+keeping its input (`kernels/markov.py`). The FRS is the state marginal; `q` the input marginal
+after each mix.
+"""
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from warpfrs import support
+from warpfrs.engine import BUCKETS, CHUNK, box_args
+from warpfrs.errors import InputError
+from warpfrs.grid import Inputs
+from warpfrs.kernels import markov as kernels
+from warpfrs.kernels import staging
+
+
+@dataclass(frozen=True, eq=False)
+class MarkovModel:
+    """Althoff et al. (2009): input persistence 1/((i - j)^2 + gamma) per input axis, free-driving
+    priority per axis (None: all 1), starting from the input cell nearest to the measured
+    acceleration `accel` = (ax, ay) in m/s^2 (clamped to the input grid)."""
+
+    accel: tuple
+    gamma: float = 0.2
+    priority: Optional[dict] = None
+
+    def __post_init__(self):
+        accel = np.asarray(self.accel, dtype=float) if _numbers(self.accel) else None
+        if accel is None or accel.shape != (2,) or not np.all(np.isfinite(accel)):
+            raise InputError(f"model.accel: expected two finite numbers [ax, ay], got {self.accel!r}")
+        object.__setattr__(self, "accel", tuple(accel))
+        if not _numbers([self.gamma]) or not np.isfinite(self.gamma) or self.gamma <= 0:
+            raise InputError(f"model.gamma: must be a positive number, got {self.gamma!r}")
+        if self.priority is not None:
+            if not isinstance(self.priority, dict) or set(self.priority) != {"ax", "ay"}:
+                raise InputError("model.priority: expected null or an object with keys 'ax' and 'ay'")
+            for axis in ("ax", "ay"):
+                values = self.priority[axis]
+                arr = np.asarray(values, dtype=float) if _numbers(values) else None
+                key = f"model.priority.{axis}"
+                if arr is None or arr.ndim != 1 or not np.all(np.isfinite(arr)):
+                    raise InputError(f"{key}: expected a list of finite numbers")
+                if np.any(arr < 0) or not np.any(arr > 0):
+                    raise InputError(f"{key}: must be non-negative and not all zero")
+
+    @classmethod
+    def parse(cls, value: dict) -> "MarkovModel":
+        """From a case file's `model` object (kind "markov")."""
+        unknown = sorted(set(value) - {"kind", "gamma", "accel", "priority"})
+        if unknown:
+            raise InputError(f"model: unknown key {unknown[0]!r}")
+        if "accel" not in value:
+            raise InputError("model.accel: missing")
+        return cls(accel=value["accel"], gamma=value.get("gamma", 0.2), priority=value.get("priority"))
+
+    def priorities(self, inputs: Inputs) -> np.ndarray:
+        """prio(u) = prio_ax(a) * prio_ay(b), flat (n_u,)."""
+        if self.priority is None:
+            return np.ones(inputs.size)
+        for axis, n in (("ax", inputs.ax.n), ("ay", inputs.ay.n)):
+            if len(self.priority[axis]) != n:
+                raise InputError(f"model.priority.{axis}: has {len(self.priority[axis])} values, "
+                                 f"the input axis has {n}")
+        return np.outer(self.priority["ax"], self.priority["ay"]).ravel()
+
+    def initial_input(self, inputs: Inputs) -> int:
+        """Flat index of the input cell nearest to the measured acceleration."""
+        a = int(np.clip(np.floor((self.accel[0] - inputs.ax.lo) / inputs.ax.step + 0.5), 0, inputs.ax.n - 1))
+        b = int(np.clip(np.floor((self.accel[1] - inputs.ay.lo) / inputs.ay.step + 0.5), 0, inputs.ay.n - 1))
+        return a * inputs.ay.n + b
+
+    def run(self, engine, p0: np.ndarray, steps: int, kernel: str):
+        if kernel != "scatter":
+            raise InputError(f"kernel: the markov model runs with the scatter kernel only, not {kernel!r}")
+        return propagate_joint(engine, p0, self.initial_input(engine.inputs), self.priorities(engine.inputs),
+                               self.gamma, steps)
+
+
+
+def _numbers(value) -> bool:
+    return isinstance(value, (list, tuple, np.ndarray)) and all(
+        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in value)
+
+
+def mixing_tables(engine, prio: np.ndarray, gamma: float) -> tuple:
+    """(priorities, mixing normaliser N (velocity cells, n_u), stuck velocity cells (nvx, nvy))
+    on the engine's device; they depend on the lattice, gamma and the priorities only, so the
+    engine keeps the last set (`Engine.tables`)."""
+    wp, dev, g = engine.wp, engine.device, engine.grid
+    key = ("markov mixing", float(gamma), prio.astype(np.float32).tobytes())
+    if key not in engine.tables:
+        n_u, nvx, nvy = engine.inputs.size, g.vx.n, g.vy.n
+        prio_w = wp.array(prio.astype(np.float32), dtype=wp.float32, device=dev)
+        norm = wp.zeros((nvx * nvy, n_u), dtype=wp.float32, device=dev)
+        wp.launch(kernels.mixing_normaliser, dim=(nvx, nvy, n_u), inputs=[engine.lattice, prio_w, float(gamma), norm],
+                  device=dev)
+        engine.tables = {key: (prio_w, norm, norm.numpy()[:, 0].reshape(nvx, nvy) <= 0)}
+    return engine.tables[key]
+
+
+def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: float, steps: int):
+    """The Markov baseline: p0 on input u0, then `steps` moves of mixing and transport.
+
+    Returns (p, outside, stuck, q): p the state marginal (K + 1, n_states) Warp array; q the
+    input marginal after each move's mixing, (K, n_u) NumPy.
+    """
+    wp, dev, L = engine.wp, engine.device, engine.lattice
+
+    n, n_u = engine.grid.size, engine.inputs.size
+    nvx, nvy = engine.grid.vx.n, engine.grid.vy.n
+    cells = np.flatnonzero(p0)
+    joint = wp.zeros(n * n_u, dtype=wp.float32, device=dev)
+    unused = [wp.empty(0, dtype=dtype, device=dev) for dtype in (wp.float64, wp.int32, wp.int32)]  # (real-time)
+    wp.launch(staging.place, dim=len(cells), device=dev, inputs=[
+        joint, wp.array((cells * n_u + u0).astype(np.int32), dtype=wp.int32, device=dev),
+        wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev), *unused])
+    mixed = wp.empty(n * n_u, dtype=wp.float32, device=dev)
+    joint_next = wp.empty(n * n_u, dtype=wp.float32, device=dev)
+    prio_w, norm, stuck_cells = mixing_tables(engine, prio, gamma)
+    p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
+    outside = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
+    stuck = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
+    chunks = (n + CHUNK - 1) // CHUNK
+    partial = wp.zeros((chunks, n_u), dtype=wp.float64, device=dev)
+    q = np.zeros((steps, n_u))
+    box = support.boxes(engine.grid, engine.inputs, engine.dt, support.initial_box(p0), [stuck_cells] * steps)
+    lo, size = box_args(wp, box[0])
+    wp.launch(kernels.state_marginal, dim=support.box_size(box[0]), inputs=[L, joint, n_u, p[0], lo, size],
+              device=dev)
+    for k in range(steps):
+        sources, count = engine.sources(p[k].reshape((1, n)), [box[k]])
+        dim = (count, n_u)
+        # joint_next is free until the move: it holds the half-mixed values meanwhile
+        wp.launch(kernels.mix_ay, dim=dim, inputs=[L, joint, p[k], norm, float(gamma), joint_next, sources],
+                  device=dev)
+        wp.launch(kernels.mix_ax, dim=dim, device=dev,
+                  inputs=[L, joint, p[k], norm, prio_w, float(gamma), joint_next, mixed, sources])
+        chunks = (count + CHUNK - 1) // CHUNK
+        wp.launch(kernels.input_marginal, dim=(chunks, n_u), device=dev,
+                  inputs=[L, mixed, n_u, CHUNK, count, sources, partial])
+        q[k] = partial.numpy()[:chunks].sum(axis=0)
+        next_lo, next_size = box_args(wp, box[k + 1])
+        wp.launch(kernels.clear_box, dim=support.box_size(box[k + 1]),
+                  inputs=[joint_next, n_u, L, next_lo, next_size], device=dev)
+        wp.launch(kernels.move, dim=dim, device=dev,
+                  inputs=[L, mixed, norm, n_u, joint_next, outside, stuck, k + 1, sources])
+        joint, joint_next = joint_next, joint
+        wp.launch(kernels.state_marginal, dim=support.box_size(box[k + 1]), device=dev,
+                  inputs=[L, joint, n_u, p[k + 1], next_lo, next_size])
+    return p, np.cumsum(outside.numpy().sum(axis=1)), stuck.numpy().sum(axis=1), q

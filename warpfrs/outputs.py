@@ -1,0 +1,88 @@
+"""Writing what a command produces without destroying what the user had.
+
+Every command that writes a file goes through `check_output` (before any work: the path is a new
+file or a regular file that is none of the inputs, in an existing folder, with the expected
+extension) and `atomic_write` (the bytes go to a hidden file beside the target, which replaces
+the target only once complete; on any failure, a signal included, nothing is left behind; an
+existing target keeps its permissions). Like `np.save` and git, a replaced file is never a
+partial one.
+"""
+import contextlib
+import os
+import signal
+import stat
+import tempfile
+
+from warpfrs.errors import InputError
+
+
+def check_output(path: str, flag: str, suffix: str = None, inputs=()) -> str:
+    """`path` if a command may write there, else InputError naming `flag` (e.g. "-o", "--json").
+
+    Refused: a folder that does not exist, a suffix other than `suffix`, an existing path that
+    is not a regular file (a folder, a FIFO, a device, a symlink), and a path that is one of
+    `inputs` (files or folders the command reads)."""
+    if not isinstance(path, str) or not path:
+        raise InputError(f"{flag}: expected a file name")
+    if suffix is not None and not path.endswith(suffix):
+        raise InputError(f"{flag} {path}: expected a {suffix} file")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"{flag}: folder {folder} does not exist")
+    if os.path.islink(path):
+        raise InputError(f"{flag} {path}: is a symbolic link; name the file itself")
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise InputError(f"{flag} {path}: exists and is not a regular file")
+    for source in inputs:
+        if source is not None and os.path.exists(source) and os.path.exists(path) and os.path.samefile(source, path):
+            raise InputError(f"{flag} {path}: is one of the inputs")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_write(path: str, mode: str = "wb"):
+    """Open a hidden temporary file beside `path` for writing; on success it replaces `path`
+    (keeping an existing file's permissions), on failure or SIGTERM it is removed.
+
+    Yields the open file object."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".part")
+    previous = _terminate_as_interrupt()
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+        if os.path.isfile(path):
+            os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
+        else:
+            os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    finally:
+        _restore(previous)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _terminate_as_interrupt():
+    """While a file is written, SIGTERM raises KeyboardInterrupt so the cleanup runs (main thread
+    only; elsewhere the handler is left alone). Returns the handler to restore."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except ValueError:  # not the main thread
+        return None
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _restore(previous) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
