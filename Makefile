@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 VENV_STAMP := .venv/.installed
 
-.PHONY: demo test bench dataset clean-venv
+.PHONY: demo test lint bench dataset clean-venv
 
 $(VENV_STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
@@ -15,11 +15,14 @@ demo: $(VENV_STAMP)
 	mkdir -p out
 	.venv/bin/warpfrs cutin --device cpu --plot out/cutin.png --rerun out/cutin.rrd
 
-test: $(VENV_STAMP)
+test: lint
 	$(PY) -m pytest -q
 
+lint: $(VENV_STAMP)
+	.venv/bin/ruff check .
+
 bench: $(VENV_STAMP)
-	.venv/bin/warpfrs bench --device auto
+	$(PY) -m benchmarks --device auto
 
 # The training data of the predictor: 14 simulated 15-min recordings -> balanced samples (~14 min).
 dataset: $(VENV_STAMP)

@@ -10,15 +10,19 @@ call's graph with each of its kernels replaced by one that does nothing.
 """
 import argparse
 import statistics
+import sys
+from pathlib import Path
 
-from warpfrs.bench import bench_model, ego_plan, fleet_states, timed
+import warp as wp
+
 from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.realtime import RealtimeFRS, kernels
 
-import warp as wp
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
+from benchmarks.bench import bench_model, ego_plan, fleet_states, timed  # noqa: E402
 
 
 @wp.kernel

@@ -7,16 +7,21 @@ graph replay), and the torch CSR peer (values rebuilt each step), all in one pro
 import argparse
 import json
 import statistics
+import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 
-from warpfrs.bench import bench_model, ego_plan, first_launch, fleet_states, time_torch_peer, timed, transition_triplets
 from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.realtime import RealtimeFRS
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
+from benchmarks.bench import (bench_model, ego_plan, first_launch, fleet_states, time_torch_peer,  # noqa: E402
+                              timed, transition_triplets)
 
 
 def main() -> None:

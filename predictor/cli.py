@@ -3,7 +3,7 @@ import argparse
 import json
 import os
 
-from warpfrs.cli import add_device, command_parser
+from warpfrs.cli import add_device, command_parser, flags_for
 from warpfrs.errors import InputError
 from warpfrs.outputs import atomic_write, check_output
 
@@ -36,9 +36,10 @@ def cmd_train(args) -> int:
     check_output(args.out, "--out", ".pt", inputs=[args.data, args.val])
     if args.variance_rule and args.model != "a-lstm":
         raise InputError("--variance-rule applies to --model a-lstm only")
-    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, patience=args.patience,
-                      time_limit=args.time_limit, seed=args.seed)
-    device = resolve_device(args.device)
+    with flags_for("epochs", "batch_size", "patience", "device"):
+        cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, patience=args.patience,
+                          time_limit=args.time_limit, seed=args.seed)
+        device = resolve_device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
     arrays = read_samples(args.data)
@@ -73,7 +74,8 @@ def cmd_eval(args) -> int:
 
     if args.json:
         check_output(args.json, "--json", ".json")
-    device = resolve_device(args.device)
+    with flags_for("device"):
+        device = resolve_device(args.device)
     lc_path, a_path, cs_path = args.lc_lstm or DEFAULT_LC, args.a_lstm or DEFAULT_A, args.cs_lstm or DEFAULT_CS
     predictor = Predictor.load(lc_path, a_path, device)
     if args.variance_rule:

@@ -21,8 +21,9 @@ from typing import Callable
 import numpy as np
 import torch
 
+from predictor.constants import DT
 from predictor.distributions import BivariateNormalMixture
-from predictor.models.inputs import FUT_DT, Batch
+from predictor.models.inputs import Batch
 
 CALIBRATED = (1 - math.exp(-0.5), 1 - math.exp(-2.0))  # inside the 1-sigma, 2-sigma ellipse
 
@@ -77,6 +78,6 @@ def format_table(a: Metrics, cs: Metrics, n: int) -> str:
                  f"(calibrated: {100 * CALIBRATED[0]:.1f}% / {100 * CALIBRATED[1]:.1f}%)")
     lines.append(f"{'t (s)':8}{'CS 1sig':>9}{'CS 2sig':>9}{'A 1sig':>9}{'A 2sig':>9}")
     for k in range(len(a.inside_1sigma)):
-        lines.append(f"{FUT_DT * (k + 1):<8.1f}" + "".join(f"{100 * v:8.1f}%" for v in (
+        lines.append(f"{DT * (k + 1):<8.1f}" + "".join(f"{100 * v:8.1f}%" for v in (
             cs.inside_1sigma[k], cs.inside_2sigma[k], a.inside_1sigma[k], a.inside_2sigma[k])))
     return "\n".join(lines)

@@ -37,7 +37,7 @@ class TrainConfig:
     def __post_init__(self):
         for name in ("epochs", "batch_size", "patience"):
             if getattr(self, name) < 1:
-                raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+                raise InputError(f"{name}: must be at least 1, got {getattr(self, name)}")
         if not 0 < self.val_fraction < 1:
             raise InputError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
 
@@ -53,11 +53,11 @@ def resolve_device(name: str) -> torch.device:
     try:
         device = torch.device(name)
     except RuntimeError:
-        raise InputError(f"--device: unknown device {name!r}") from None
+        raise InputError(f"device: unknown device {name!r}") from None
     if device.type == "cuda" and (not torch.cuda.is_available() or (device.index or 0) >= torch.cuda.device_count()):
-        raise InputError(f"--device: {name} is not available")
+        raise InputError(f"device: {name} is not available")
     if device.type not in ("cpu", "cuda"):
-        raise InputError(f"--device: {name!r} is neither cpu nor cuda")
+        raise InputError(f"device: {name!r} is neither cpu nor cuda")
     return device
 
 
@@ -95,7 +95,7 @@ def train(name: str, data: Batch, val: Batch, cfg: TrainConfig, device: torch.de
         val_loss, seconds (since the start).
     """
     if name not in MODELS:
-        raise InputError(f"--model: unknown model {name!r} (known: {', '.join(MODELS)})")
+        raise InputError(f"model: unknown model {name!r} (known: {', '.join(MODELS)})")
     if len(data) == 0 or len(val) == 0:
         raise InputError("training and validation sets must not be empty")
     torch.manual_seed(cfg.seed)
@@ -111,7 +111,8 @@ def train(name: str, data: Batch, val: Batch, cfg: TrainConfig, device: torch.de
         model.train()
         order = torch.from_numpy(rng.permutation(len(data))).to(device)
         steps = range(0, len(data), cfg.batch_size)
-        bar = tqdm(steps, desc=f"{name} epoch {epoch}", unit="batch", disable=not progress, leave=False, mininterval=2.0)
+        bar = tqdm(steps, desc=f"{name} epoch {epoch}", unit="batch", disable=not progress, leave=False,
+                   mininterval=2.0)
         running, seen = 0.0, 0
         for s in bar:
             part = data[order[s:s + cfg.batch_size]]

@@ -3,7 +3,7 @@
 `register` adds one command's parser; handlers import the predictor, highway-env and friends
 lazily.
 """
-from warpfrs.cli import add_device, command_parser
+from warpfrs.cli import add_device, command_parser, flags_for
 
 
 def register(sub, command: str, help: str):
@@ -87,7 +87,7 @@ def _check_outputs(args) -> None:
             check_output(getattr(args, flag), f"--{flag}", suffix)
 
 
-def _loop(args, markov_inits, keep_frs, stop_above=False, grid=None):
+def _loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False):
     """The risk loop of a command: device, engine and predictor picked once."""
     from predictor.api import DEFAULT_A, DEFAULT_LC, Predictor
     from scenarios.risk_loop import RiskLoop, make_engine
@@ -95,7 +95,8 @@ def _loop(args, markov_inits, keep_frs, stop_above=False, grid=None):
 
     device = resolve_device(args.device)
     predictor = Predictor.load(args.lc_lstm or DEFAULT_LC, args.a_lstm or DEFAULT_A)
-    return RiskLoop(make_engine(device, grid), predictor, markov_inits, keep_frs=keep_frs, stop_above=stop_above)
+    return RiskLoop(make_engine(device, grid), predictor, markov_inits, keep_frs=keep_frs, stop_above=stop_above,
+                    progress=progress)
 
 
 def _single_event(args, event, grid=None) -> int:
@@ -103,7 +104,7 @@ def _single_event(args, event, grid=None) -> int:
     from scenarios import sweep
 
     keep = bool(args.plot or args.rerun)
-    loop = _loop(args, (args.markov_init,), keep_frs=keep, grid=grid)
+    loop = _loop(args, (args.markov_init,), keep_frs=keep, grid=grid, progress=True)
     result = loop.run(event)
     _print_event(event, result)
     if args.json:
@@ -115,7 +116,7 @@ def _single_event(args, event, grid=None) -> int:
     if args.rerun:
         from scenarios.rerun_log import write_recording
 
-        write_recording(args.rerun, [(event, result)])
+        write_recording(args.rerun, [(event, result)], loop.engine.grid)
     if getattr(args, "render", None):
         from scenarios.playback import render
 
@@ -144,8 +145,9 @@ def _cutin(args) -> int:
     _check_outputs(args)
     from scenarios.cutin import CutIn
 
-    event = CutIn(v_ego=args.v_ego, v_diff=args.v_diff, gap=args.gap, t_cross=args.t_cross,
-                  lane_width=args.lane_width)
+    with flags_for("v_ego", "v_diff", "gap", "t_cross", "lane_width"):
+        event = CutIn(v_ego=args.v_ego, v_diff=args.v_diff, gap=args.gap, t_cross=args.t_cross,
+                      lane_width=args.lane_width)
     event.crash_time()
     return _single_event(args, event)
 
@@ -202,7 +204,7 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
     if args.rerun:
         from scenarios.rerun_log import write_recording
 
-        write_recording(args.rerun, pairs)
+        write_recording(args.rerun, pairs, loop.engine.grid)
     for path in (args.json, args.plot, args.rerun):
         if path:
             print(f"wrote {path}")
@@ -227,11 +229,13 @@ def _rearend(args) -> int:
     from scenarios.sweep import rearend_events
 
     if args.sweep:
-        events = rearend_events(_numbers(args.gaps, "--gaps"), _numbers(args.decels, "--decels"),
-                                args.v_ego, args.v_lead)
+        with flags_for("v_ego", "v_lead", "gap", "decel"):
+            events = rearend_events(_numbers(args.gaps, "--gaps"), _numbers(args.decels, "--decels"),
+                                    args.v_ego, args.v_lead)
         return _run_sweep(args, events, (args.markov_init,), f"rear-end sweep ({len(events)} events)",
                           "gap", "decel", grid=_rearend_grid())
-    event = RearEnd(v_ego=args.v_ego, v_lead=args.v_lead, gap=args.gap, decel=args.decel)
+    with flags_for("v_ego", "v_lead", "gap", "decel"):
+        event = RearEnd(v_ego=args.v_ego, v_lead=args.v_lead, gap=args.gap, decel=args.decel)
     event.crash_time()
     return _single_event(args, event, grid=_rearend_grid())
 

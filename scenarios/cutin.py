@@ -35,15 +35,15 @@ class CutIn:
 
     def __post_init__(self):
         if not self.v_diff > 0:
-            raise InputError(f"--v-diff must be positive (the ego must close in), got {self.v_diff}")
+            raise InputError(f"v_diff: must be positive (the ego must close in), got {self.v_diff}")
         if not self.v_ego - self.v_diff > 0:
-            raise InputError(f"--v-ego {self.v_ego} minus --v-diff {self.v_diff} must be positive")
+            raise InputError(f"v_ego: {self.v_ego} minus v_diff {self.v_diff} must be positive")
         if not self.t_cross > self.t_start:
-            raise InputError(f"t_cross {self.t_cross} must be after t_start {self.t_start}")
+            raise InputError(f"t_cross: {self.t_cross} must be after t_start {self.t_start}")
         if not self.lane_width > self.width:
-            raise InputError(f"lane width {self.lane_width} must exceed the car width {self.width}")
+            raise InputError(f"lane_width: {self.lane_width} must exceed the car width {self.width}")
         if not self.gap > self.length:
-            raise InputError(f"gap {self.gap} must exceed the car length {self.length}")
+            raise InputError(f"gap: {self.gap} must exceed the car length {self.length}")
 
     @property
     def name(self) -> str:

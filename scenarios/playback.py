@@ -39,7 +39,7 @@ def _place(vehicle, event, motion, t: float) -> None:
     vehicle.speed = float(np.hypot(vx, vy))
 
 
-def _annotate(frame: np.ndarray, t: float, result) -> "Image":
+def _annotate(frame: np.ndarray, t: float, result):
     from PIL import Image, ImageDraw
 
     image = Image.fromarray(frame)

@@ -31,11 +31,11 @@ class RearEnd:
 
     def __post_init__(self):
         if not self.decel > 0:
-            raise InputError(f"--decel must be positive, got {self.decel}")
+            raise InputError(f"decel: must be positive, got {self.decel}")
         if not (self.v_ego > 0 and self.v_lead > 0):
             raise InputError(f"speeds must be positive, got v_ego {self.v_ego}, v_lead {self.v_lead}")
         if not self.gap > self.length:
-            raise InputError(f"--gap {self.gap} must exceed the car length {self.length}")
+            raise InputError(f"gap: {self.gap} must exceed the car length {self.length}")
 
     @property
     def name(self) -> str:

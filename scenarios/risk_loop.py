@@ -16,13 +16,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from predictor.data.features import HISTORY, STEP, build_features
+from predictor.constants import DT, HISTORY, HORIZON, STEP
+from predictor.data.features import build_features
 from warpfrs import Constraints, Engine, Grid, Initial, Inputs, MarkovModel, PredictedModel, propagate
+from warpfrs.collision import combine
 from warpfrs.realtime import RealtimeFRS
 
 EVERY = 0.2        # s between assessment times
-DT = 0.4           # s, FRS step
-STEPS = 5          # FRS steps (2-s horizon)
+STEPS = HORIZON    # FRS steps of DT (2-s horizon)
 THRESHOLD = 0.2    # P_col alarm level
 MARKOV_INITS = ("zero", "measured")
 HISTORY_OFFSETS = STEP * (np.arange(HISTORY) - (HISTORY - 1))   # (11,) s, -2.0 .. 0
@@ -104,12 +105,14 @@ class RiskLoop:
             predicted model runs on the ``RealtimeFRS`` fast path.
         stop_above: skip an approach's later times once its P_col exceeded the threshold (sweeps
             need only the first crossing).
+        progress: show a progress bar over an event's assessment times.
     """
 
     def __init__(self, engine: Engine, predictor, markov_inits=("zero",), keep_frs: bool = False,
-                 stop_above: bool = False):
+                 stop_above: bool = False, progress: bool = False):
         self.engine, self.predictor = engine, predictor
         self.markov_inits, self.keep_frs, self.stop_above = tuple(markov_inits), keep_frs, stop_above
+        self.progress = progress
         self.realtime = None if keep_frs else RealtimeFRS(engine, STEPS, modes=3)
 
     def run(self, event) -> LoopResult:
@@ -125,7 +128,9 @@ class RiskLoop:
             result.frs = {n: np.zeros((len(times), STEPS + 1, g.x.n, g.y.n), np.float32) for n in names}
         result.seconds = dict.fromkeys(names, 0.0)
         result.calls = dict.fromkeys(names, 0)
-        for i, t in enumerate(times):
+        from tqdm import tqdm
+
+        for i, t in enumerate(tqdm(times, desc=event.name, unit="assessment", disable=not self.progress)):
             now = event.other(t)
             state = [0.0, 0.0, now.velocity[0, 0], now.velocity[0, 1]]
             plan = ego_plan(event, t)
@@ -137,7 +142,7 @@ class RiskLoop:
                 result.seconds[name] += time.perf_counter() - start
                 result.calls[name] += 1
                 result.p_step[name][i] = p_step
-                result.p_col[name][i] = 1.0 - np.prod(1.0 - p_step)
+                result.p_col[name][i] = combine(p_step)
                 if self.keep_frs:
                     result.frs[name][i] = position
         return result

@@ -4,7 +4,7 @@ A pair is a surrounding vehicle at a time t (a training-sample time of ``predict
 every ``every`` s) and an ego: another vehicle within 30 m along the road and at most one lane
 away, observed over [t, t + 2 s], whose actual future positions at t + 0.4 .. t + 2.0 serve as the
 plan. The surrounding vehicle's inputs are built exactly as its training samples are
-(``sample_arrays``). A pair is a conflict when the two 4 m x 2 m boxes (the engine's) overlap at
+(``sample_arrays``). A pair is a conflict when the two 4 m x 2 m boxes (the engine's default) overlap at
 any 25 Hz frame of (t, t + 2 s]; the false-alarm share is the share of non-conflict pairs whose
 P_col exceeds 20%. Pairs whose speed at t is off the grid's velocity axes are skipped and counted.
 """
@@ -13,13 +13,14 @@ import tempfile
 
 import numpy as np
 
-from predictor.data.features import STEP
-from predictor.data.samples import frames_per_step, candidates, load_scenes, sample_arrays
+from predictor.constants import STEP
+from predictor.data.samples import candidates, frames_per_step, load_scenes, sample_arrays
 from scenarios.risk_loop import DT, STEPS, THRESHOLD
+from warpfrs.collision import Vehicle, combine, half_extents
 from warpfrs.errors import InputError
 
 REACH_X = 30.0   # m, how far ahead or behind an ego may be
-BOX = (4.0, 2.0)  # m, length and width of both vehicles (the engine's default boxes)
+HALF = half_extents(Vehicle(), Vehicle())  # m, how close the centres of two default boxes may come
 
 
 def pairs_of(scenes, every: float) -> list:
@@ -50,7 +51,7 @@ def conflict(scene, row, ego: int) -> bool:
     d = frames_per_step(scene.recording)
     frames = track.frame[row[2]] + np.arange(1, 2 * STEPS * d + 1)
     gap = np.abs(scene.positions(np.array([ego]), frames)[0] - track.position[row[2] + np.arange(1, len(frames) + 1)])
-    return bool(np.any((gap[:, 0] < BOX[0]) & (gap[:, 1] < BOX[1])))
+    return bool(np.any((gap[:, 0] < HALF[0]) & (gap[:, 1] < HALF[1])))
 
 
 def run_pairs(loop, scenes, pairs) -> dict:
@@ -76,7 +77,7 @@ def run_pairs(loop, scenes, pairs) -> dict:
         plan = scene.positions(np.array([ego]), future)[0] - track.position[row[2]]
         for name, model in loop.models(prediction, i, a).items():
             p_step, _ = loop.assess(model, [0.0, 0.0, v[0], v[1]], plan)
-            p_col[name].append(1.0 - np.prod(1.0 - p_step))
+            p_col[name].append(combine(p_step))
         is_conflict.append(conflict(scene, row, ego))
     is_conflict = np.array(is_conflict, dtype=bool)
     out = {"pairs": int(len(is_conflict)), "conflicts": int(is_conflict.sum()), "skipped_off_grid": skipped,

@@ -2,8 +2,8 @@
 from dataclasses import dataclass
 
 import numpy as np
-
 import reference
+
 from warpfrs.constraints import Constraints
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
@@ -38,9 +38,9 @@ def draw(rng, mapping=None, constrained=None, initial=None):
     """One random problem and its float64 solution (p, outside, stuck, q).
 
     Redrawn while a transfer sits within float32 rounding of a jump (nearest rounding, an
-    admissibility bound), while most mass leaves the grid, or while a state with mass has admissible inputs of total probability
-    below 1e-9: there the split among those inputs rests on box probabilities far in the tails,
-    and float32 results may fairly differ from float64 ones.
+    admissibility bound), while most mass leaves the grid, or while a state with mass has
+    admissible inputs of total probability below 1e-9: there the split among those inputs rests
+    on box probabilities far in the tails, and float32 results may fairly differ from float64 ones.
     """
     for _ in range(50):
         problem = _draw_once(rng, mapping, constrained, initial)
@@ -87,8 +87,8 @@ def solve_reference(problem: Problem):
     m = problem.model
     q = reference.box_probabilities(problem.inputs, m.weights, m.mean, m.std, m.rho)
     p0 = problem.initial.distribution(problem.grid, problem.mapping)
-    p, outside, stuck = reference.propagate(problem.grid, problem.inputs, problem.constraints, problem.dt,
-                                            problem.mapping, p0, q)
+    p, outside, stuck, _ = reference.propagate(problem.grid, problem.inputs, problem.constraints, problem.dt,
+                                               problem.mapping, p0, q)
     return p, outside, stuck, q
 
 

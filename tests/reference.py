@@ -1,4 +1,4 @@
-"""A float64 NumPy reference of DESIGN.md section 3, written independently of the kernels.
+"""A float64 NumPy reference of the engine (docs/engine.md), written independently of the kernels.
 
 It defines "correct" for the tests: slow, vectorised over states, one input at a time.
 """
@@ -140,21 +140,34 @@ def step(grid, inputs, constraints, dt, mapping, p, q_k):
     return p_next, outside, stuck
 
 
-def propagate(grid, inputs, constraints, dt, mapping, p0, q):
-    """p (K+1, N), cumulative outside (K+1,), stuck (K+1,) for box probabilities q (K, n_ax, n_ay)."""
+def overlapping(grid, ego_xy, half) -> np.ndarray:
+    """(N,) bool: the states whose cell centre overlaps the ego at ego_xy (m), half = the summed
+    half extents (m) along x and y."""
+    x, y, _, _ = states(grid)
+    return (np.abs(x - ego_xy[0]) < half[0]) & (np.abs(y - ego_xy[1]) < half[1])
+
+
+def propagate(grid, inputs, constraints, dt, mapping, p0, q, absorb=None):
+    """p (K+1, N), cumulative outside (K+1,), stuck (K+1,) and cumulative hit (K+1,) for box
+    probabilities q (K, n_ax, n_ay). absorb: None (the product mode) or (ego positions (K, 2),
+    half extents (2,)) for the first-hit mode: after each move the overlapping mass moves to hit."""
     K = q.shape[0]
     p = np.zeros((K + 1, grid.size))
     p[0] = p0.ravel()
-    outside = np.zeros(K + 1)
-    stuck = np.zeros(K + 1)
+    outside, stuck, hit = np.zeros(K + 1), np.zeros(K + 1), np.zeros(K + 1)
     for k in range(K):
         p[k + 1], out, stuck[k + 1] = step(grid, inputs, constraints, dt, mapping, p[k], q[k])
         outside[k + 1] = outside[k] + out
-    return p, outside, stuck
+        hit[k + 1] = hit[k]
+        if absorb is not None:
+            mask = overlapping(grid, absorb[0][k], absorb[1])
+            hit[k + 1] += p[k + 1][mask].sum()
+            p[k + 1][mask] = 0.0
+    return p, outside, stuck, hit
 
 
 def collision(grid, p, vehicle, ego, ego_positions):
-    """P_k (K,) and P_col of DESIGN.md section 3, on cell centres."""
+    """P_k (K,) and P_col of the product rule (docs/engine.md, "Collision"), on cell centres."""
     x, y, _, _ = states(grid)
     pk = np.array([p[k + 1][(np.abs(x - ex) < (vehicle.length + ego.length) / 2)
                             & (np.abs(y - ey) < (vehicle.width + ego.width) / 2)].sum()
@@ -164,8 +177,8 @@ def collision(grid, p, vehicle, ego, ego_positions):
 
 def discontinuity_margin(grid, inputs, constraints, dt, mapping, p):
     """Smallest distance (index units or m/s) of any transfer from a state with mass to a point
-    where the result jumps (nearest rounding, the split mapping's snap, admissibility bounds). Tests redraw a random case
-    whose margin is below float32 rounding, where float32 and float64 may fairly disagree."""
+    where the result jumps (nearest rounding, the split mapping's snap, admissibility bounds).
+    Tests redraw a random case whose margin is below float32 rounding, where float32 and float64 may fairly disagree."""
     x, y, vx, vy = states(grid)
     live = p > 0
     vx, vy, x, y = vx[live], vy[live], x[live], y[live]
@@ -194,9 +207,10 @@ def discontinuity_margin(grid, inputs, constraints, dt, mapping, p):
     return float(min(np.min(m) for m in margins))
 
 
-def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma, steps):
+def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma, steps, absorb=None):
     """The Markov baseline as a float64 joint chain p (N, U). Returns (state marginal (K+1, N),
-    cumulative outside (K+1,), stuck (K+1,), input marginal after mixing (K, U))."""
+    cumulative outside (K+1,), stuck (K+1,), input marginal after mixing (K, U), cumulative hit
+    (K+1,)); absorb as in `propagate`."""
     n_ay = inputs.ay.n
     U = inputs.size
     a_idx, b_idx = np.arange(U) // n_ay, np.arange(U) % n_ay
@@ -206,8 +220,7 @@ def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma
     joint = np.zeros((grid.size, U))
     joint[:, u0] = p0.ravel()
     marg = [joint.sum(axis=1)]
-    outside = np.zeros(steps + 1)
-    stuck = np.zeros(steps + 1)
+    outside, stuck, hit = np.zeros(steps + 1), np.zeros(steps + 1), np.zeros(steps + 1)
     q = np.zeros((steps, U))
     for k in range(steps):
         mixed = np.empty_like(joint)
@@ -234,6 +247,11 @@ def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma
             nxt[:, u] += moved
             out += leaked
         outside[k + 1] = outside[k] + out
+        hit[k + 1] = hit[k]
+        if absorb is not None:
+            mask = overlapping(grid, absorb[0][k], absorb[1])
+            hit[k + 1] += nxt[mask].sum()
+            nxt[mask] = 0.0
         joint = nxt
         marg.append(joint.sum(axis=1))
-    return np.array(marg), outside, stuck, q
+    return np.array(marg), outside, stuck, q, hit

@@ -1,9 +1,9 @@
 """The Warp bivariate normal CDF and box probabilities against scipy."""
 import numpy as np
-from scipy.stats import multivariate_normal
-
 import random_cases
 import reference
+from scipy.stats import multivariate_normal
+
 from warpfrs.device import init_warp
 from warpfrs.grid import Inputs
 from warpfrs.kernels import bvn

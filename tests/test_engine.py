@@ -1,17 +1,17 @@
 """The Warp FRS against the float64 reference on random small problems (CPU, and CUDA if present)."""
 import numpy as np
 import pytest
-
 import random_cases
 import reference
+
 from warpfrs import support
-from warpfrs.constraints import Constraints
 from warpfrs.collision import Vehicle
+from warpfrs.constraints import Constraints
 from warpfrs.engine import Engine
+from warpfrs.frs import propagate
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import PredictedModel
-from warpfrs.frs import propagate
 
 CASES = 24
 
@@ -105,7 +105,7 @@ def test_zero_probability_inputs_count_as_stuck(device):
     # so use the reference as the arbiter of which cells are stuck.
     p0 = initial.distribution(grid, "nearest")
     q = reference.box_probabilities(inputs, model.weights, model.mean, model.std, model.rho)
-    p_ref, _, stuck_ref = reference.propagate(grid, inputs, Constraints.none(), 0.5, "nearest", p0, q)
+    p_ref, _, stuck_ref, _ = reference.propagate(grid, inputs, Constraints.none(), 0.5, "nearest", p0, q)
     np.testing.assert_allclose(result.stuck, stuck_ref, atol=1e-6)
     np.testing.assert_allclose(result.p.reshape(2, -1), p_ref, atol=1e-6)
 
@@ -127,6 +127,8 @@ def test_paper_grid_one_step(device):
     q = result.q[0]
     expected = 28.0 + 0.4 * (q.sum(axis=1) @ Inputs.paper().ax.centres) / q.sum()
     assert abs(mean_vx - expected) < 1e-3
+    text = repr(result)  # the scalars and shapes, not half a million numbers
+    assert len(text) < 300 and "(2, 42, 9, 51, 26)" in text and f"{result.collision:.6g}" in text
 
 
 @pytest.mark.parametrize("mapping", ["split", "nearest"])
@@ -144,9 +146,9 @@ def test_support_boxes_lose_nothing(device, mapping):
     sizes = [int(np.prod(hi - lo + 1)) for lo, hi in boxes]
     assert sizes[:3] == sorted(sizes[:3]) and sizes[2] < grid.size / 3 and sizes[-1] < grid.size, sizes
     q_ref = reference.box_probabilities(inputs, model.weights, model.mean, model.std, model.rho)
-    p_ref, outside_ref, _ = reference.propagate(grid, inputs, Constraints(), 0.4, mapping, p0, q_ref)
+    p_ref, outside_ref, _, _ = reference.propagate(grid, inputs, Constraints(), 0.4, mapping, p0, q_ref)
     for kernel in ("scatter", "gather"):
-        p, outside, _ = engine.run(q, p0, kernel)
+        p, outside, _, _ = engine.run(q, p0, kernel)
         np.testing.assert_allclose(p.numpy(), p_ref, atol=2e-6)
         np.testing.assert_allclose(outside, outside_ref, atol=2e-6)
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import random_cases
-from warpfrs.bench import step_only
+from benchmarks.bench import step_only
 from warpfrs.engine import Engine
 
 

@@ -1,16 +1,16 @@
 """The Markov-chain baseline against a float64 joint-chain reference, and its case validation."""
 import numpy as np
 import pytest
-
 import random_cases
 import reference
 from test_cli_propagate import CASE, cli, write_case
-from warpfrs.constraints import Constraints
+
 from warpfrs.collision import Vehicle
+from warpfrs.constraints import Constraints
+from warpfrs.frs import propagate
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel
-from warpfrs.frs import propagate
 
 
 def random_markov(rng, inputs):
@@ -32,7 +32,7 @@ def test_matches_reference(device, case):
                        inputs=problem.inputs, dt=problem.dt, mapping=problem.mapping,
                        constraints=problem.constraints, device=device)
     p0 = problem.initial.distribution(problem.grid, problem.mapping)
-    p_ref, outside_ref, stuck_ref, q_ref = reference.markov_propagate(
+    p_ref, outside_ref, stuck_ref, q_ref, _ = reference.markov_propagate(
         problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, p0,
         model.initial_input(problem.inputs), model.priorities(problem.inputs), model.gamma, steps)
     p = result.p.reshape(steps + 1, -1)

@@ -3,9 +3,9 @@ import json
 
 import numpy as np
 import pytest
+from test_predictor_synthetic import make_samples
 
 from predictor.api import Predictor
-from test_predictor_synthetic import make_samples
 from warpfrs.cli import main
 
 
@@ -59,7 +59,8 @@ def test_eval_on_highd_recordings_extracted_on_the_fly(trained, capsys):
     fixture = os.path.join(os.path.dirname(__file__), "fixtures", "highd")
     d = trained
     rc = main(["predictor", "eval", "--highd", fixture, "--split", "all", "--no-balance", "--device", "cpu",
-               "--lc-lstm", str(d / "lc-lstm.pt"), "--a-lstm", str(d / "a-lstm.pt"), "--cs-lstm", str(d / "cs-lstm.pt")])
+               "--lc-lstm", str(d / "lc-lstm.pt"), "--a-lstm", str(d / "a-lstm.pt"),
+               "--cs-lstm", str(d / "cs-lstm.pt")])
     assert rc == 0 and "FDE (m)" in capsys.readouterr().out
 
 

@@ -3,11 +3,11 @@ import math
 
 import pytest
 import torch
+from test_predictor_synthetic import make_samples
 
 from predictor.distributions import BivariateNormal, BivariateNormalMixture
 from predictor.evaluate import evaluate, format_table
 from predictor.models.inputs import Batch
-from test_predictor_synthetic import make_samples
 
 N, K = 4, 5
 

@@ -4,12 +4,12 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from test_predictor_synthetic import make_samples
 
 from predictor.api import Predictor
 from predictor.models import MODELS, ALSTMConfig, CSConfig, LCConfig, checkpoint
 from predictor.models.inputs import ARRAYS, Batch, InputStats
 from predictor.train import TrainConfig, train
-from test_predictor_synthetic import make_samples
 from warpfrs.errors import InputError
 
 B, K = 6, 5
@@ -59,7 +59,8 @@ def test_predict_returns_the_engine_predicted_model(batch):
     assert pred.mean.shape == pred.std.shape == (B, K, 3, 2) and pred.rho.shape == (B, K, 3)
     assert np.abs(pred.weights.sum(-1) - 1).max() < 1e-12 and (pred.std > 0).all() and (np.abs(pred.rho) < 1).all()
     m = pred.model(0)
-    assert m["kind"] == "predicted" and np.array(m["mean"]).shape == (K, 3, 2) and np.array(m["weights"]).shape == (K, 3)
+    assert m["kind"] == "predicted" and np.array(m["mean"]).shape == (K, 3, 2)
+    assert np.array(m["weights"]).shape == (K, 3)
     from warpfrs.models import PredictedModel
 
     assert PredictedModel.parse(m).steps == K  # the engine accepts it as is

@@ -6,7 +6,8 @@ velocities and accelerations are exact derivatives of each other (road frame, re
 """
 import numpy as np
 
-from predictor.models.inputs import ARRAYS, GRID, HIST_DT, HIST_STEPS, HORIZON, FUT_DT
+from predictor.constants import DT, GRID_COLS, GRID_ROWS, HISTORY, HORIZON, STEP
+from predictor.models.inputs import ARRAYS
 
 LANE = 3.75  # m
 
@@ -24,8 +25,8 @@ def _lane_change(t, t0, duration, side):
 def make_samples(n: int, seed: int = 0, nbr_rate: float = 0.15) -> dict:
     """n samples as a dict of arrays named as in samples.npz."""
     rng = np.random.default_rng(seed)
-    th = (np.arange(HIST_STEPS) - (HIST_STEPS - 1)) * HIST_DT  # (T,) -2.0 .. 0
-    tf = (np.arange(HORIZON) + 1) * FUT_DT  # (K,) 0.4 .. 2.0
+    th = (np.arange(HISTORY) - (HISTORY - 1)) * STEP  # (T,) -2.0 .. 0
+    tf = (np.arange(HORIZON) + 1) * DT  # (K,) 0.4 .. 2.0
     t = np.concatenate([th, tf])[None]  # (1, T + K)
     label = rng.integers(0, 3, n)
     v0, a0, jerk = rng.uniform(20, 35, (n, 1)), rng.normal(0, 0.6, (n, 1)), rng.normal(0, 0.3, (n, 1))
@@ -34,20 +35,22 @@ def make_samples(n: int, seed: int = 0, nbr_rate: float = 0.15) -> dict:
     t0 = rng.uniform(-2.5, 0.5, (n, 1))
     y, vy, ay = _lane_change(t, t0, 4.0, side)
     amp, w, phase = rng.uniform(0, 0.1, (n, 1)), rng.uniform(0.3, 1.0, (n, 1)), rng.uniform(0, 6.3, (n, 1))
-    y, vy, ay = y + amp * np.sin(w * t + phase), vy + amp * w * np.cos(w * t + phase), ay - amp * w**2 * np.sin(w * t + phase)
-    y0 = y[:, HIST_STEPS - 1:HIST_STEPS]
+    wave = w * t + phase
+    y, vy, ay = y + amp * np.sin(wave), vy + amp * w * np.cos(wave), ay - amp * w**2 * np.sin(wave)
+    y0 = y[:, HISTORY - 1:HISTORY]
     pos = np.stack([x, y - y0], -1)  # (n, T + K, 2) relative to t
     vel, acc = np.stack([vx, vy], -1), np.stack([ax, ay], -1)
-    mask = rng.random((n, *GRID)) < nbr_rate
-    cell_x = (np.arange(GRID[0]) - GRID[0] // 2) * 4.6  # m, cell centres along x
+    mask = rng.random((n, GRID_ROWS, GRID_COLS)) < nbr_rate
+    cell_x = (np.arange(GRID_ROWS) - GRID_ROWS // 2) * 4.6  # m, cell centres along x
     lane_y = np.array([LANE, 0.0, -LANE])  # left, own, right
-    dv = rng.normal(0, 2, (n, *GRID, 1))
-    nx = cell_x[None, :, None, None] + rng.uniform(-2, 2, (n, *GRID, 1)) + (v0[:, :, None, None] + dv) * th
-    ny = np.broadcast_to(lane_y[None, None, :, None], nx.shape) + rng.normal(0, 0.2, (n, *GRID, 1))
+    dv = rng.normal(0, 2, (n, GRID_ROWS, GRID_COLS, 1))
+    jitter = rng.uniform(-2, 2, (n, GRID_ROWS, GRID_COLS, 1))
+    nx = cell_x[None, :, None, None] + jitter + (v0[:, :, None, None] + dv) * th
+    ny = np.broadcast_to(lane_y[None, None, :, None], nx.shape) + rng.normal(0, 0.2, (n, GRID_ROWS, GRID_COLS, 1))
     nbrs = np.where(mask[..., None, None], np.stack([nx, ny], -1), 0.0)
     lane_dev = np.clip((y0[:, 0] % LANE - LANE / 2) / (LANE / 2), -1, 1)
-    arrays = {"hist": pos[:, :HIST_STEPS], "fut": pos[:, HIST_STEPS:], "vel": vel[:, :HIST_STEPS],
-              "acc": acc[:, :HIST_STEPS], "nbrs": nbrs, "nbrs_mask": mask,
+    arrays = {"hist": pos[:, :HISTORY], "fut": pos[:, HISTORY:], "vel": vel[:, :HISTORY],
+              "acc": acc[:, :HISTORY], "nbrs": nbrs, "nbrs_mask": mask,
               "can_left": (label == 1) | (rng.random(n) < 0.6), "can_right": (label == 2) | (rng.random(n) < 0.6),
               "lane_dev": lane_dev, "label": label}
     out = {ARRAYS[k]: (v.astype(np.float32) if v.dtype.kind == "f" else v) for k, v in arrays.items()}
@@ -58,10 +61,10 @@ def make_samples(n: int, seed: int = 0, nbr_rate: float = 0.15) -> dict:
 def test_synthetic_samples_are_consistent():
     s = make_samples(64)
     hist, fut, vel = s[ARRAYS["hist"]], s[ARRAYS["fut"]], s[ARRAYS["vel"]]
-    assert hist.shape == (64, HIST_STEPS, 2) and fut.shape == (64, HORIZON, 2)
+    assert hist.shape == (64, HISTORY, 2) and fut.shape == (64, HORIZON, 2)
     np.testing.assert_allclose(hist[:, -1], 0.0, atol=1e-6)
     # finite differences of positions match the velocities to the trapezoid's accuracy
-    mid = (vel[:, 1:] + vel[:, :-1]) / 2 * HIST_DT
+    mid = (vel[:, 1:] + vel[:, :-1]) / 2 * STEP
     np.testing.assert_allclose(np.diff(hist, axis=1), mid, atol=0.02)
     lat_end = fut[:, -1, 1]
     assert (lat_end[s["label"] == 1] > 0.3).all() and (lat_end[s["label"] == 2] < -0.3).all()

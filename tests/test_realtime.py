@@ -3,20 +3,20 @@ with either step kernel, either launch form of the scatter kernel, and the facto
 its first moves scattered."""
 import numpy as np
 import pytest
-
 import random_cases
 import reference
+
 from warpfrs import support
-from warpfrs.constraints import Constraints
 from warpfrs.collision import Vehicle
+from warpfrs.constraints import Constraints
 from warpfrs.engine import Engine, box_args
 from warpfrs.errors import InputError
+from warpfrs.frs import propagate
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.kernels import lattice
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import PredictedModel
-from warpfrs.frs import propagate
 from warpfrs.realtime import RealtimeFRS
 
 # RealtimeFRS arguments: the scatter kernel over the states with mass and over support regions (its
@@ -119,11 +119,12 @@ def test_scatter_over_boxes_of_several_vehicles(device):
     counts = [support.box_size(box) for box in boxes]
     S.offsets = wp.array([0, counts[0], counts[0] + counts[1]], dtype=wp.int32, device=device)
     S.listed, S.list = 0, wp.zeros(1, dtype=wp.int32, device=device)
-    S.sheared, S.x_start, S.y_start = 0, engine._no_rows, engine._no_rows
-    wp.launch(step_kernels.scatter, dim=(sum(counts) + 37, n_u), inputs=[engine.lattice, pw, q, z, acc, acc, 0, S],
-              device=device)
+    no_rows = wp.zeros((1, 1), dtype=wp.int32, device=device)
+    S.sheared, S.x_start, S.y_start = 0, no_rows, no_rows
+    wp.launch(step_kernels.scatter, dim=(sum(counts) + 37, n_u), device=device,
+              inputs=[engine.lattice, pw, q, z, acc, acc, 0, S, engine.absorber(), acc])
     for b in range(2):
-        expected, _, _ = engine.run(q[b], p[b, 0].reshape(grid.shape), "scatter")
+        expected, _, _, _ = engine.run(q[b], p[b, 0].reshape(grid.shape), "scatter")
         np.testing.assert_allclose(pw.numpy()[b, 1], expected.numpy()[1], atol=1e-7)
 
 
@@ -173,8 +174,7 @@ def test_moves_may_alternate_between_kernels():
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
     steps, modes = problem.model.weights.shape
     for pattern in ((True, False, True), (False, True, False)):
-        realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="auto")
-        realtime._factored_now = lambda k: pattern[k]
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="auto", schedule=pattern)
         realtime(problem.model, problem.initial.state, problem.ego_positions)
         np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
 
@@ -184,16 +184,13 @@ def test_branchless_kernels_on_the_cpu(case):
     """The GPU form of the factored step (loads masked rather than skipped), with runs of 1 to 4
     cells per thread, run on the CPU so that every CI run checks it against the float64
     reference."""
-    from warpfrs.kernels import factored
-
     rng = np.random.default_rng(7000 + case)
     problem, (p_ref, _, _, _) = random_cases.draw(rng, mapping=["split", "nearest"][case % 2],
                                                   constrained=case % 4 < 2, initial="state")
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
     steps, modes = problem.model.weights.shape
     run = (1, 2, 4)[case % 3]
-    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored", run=run)
-    realtime._kernels = factored.specialised(*problem.inputs.shape, branchless=True, run=run)
+    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored", run=run, branchless=True)
     got = realtime(problem.model, problem.initial.state, problem.ego_positions)
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
     np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
@@ -212,3 +209,31 @@ def test_a_batch_beyond_32_bit_indexing_is_refused():
     engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
     with pytest.raises(InputError, match="at most 238 a call"):
         RealtimeFRS(engine, steps=5, batch=239)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"count": 3}, "takes 1 to 2 a call"),
+    ({"plan": np.zeros((3, 2))}, "ego.positions: expected shape 2 x 2"),
+    ({"plan": np.zeros((2, 2)).T.reshape(-1)}, "ego.positions: expected shape 2 x 2"),
+    ({"plan": np.array([[1.0, np.nan], [2.0, 0.0]])}, "ego.positions: contains NaN"),
+    ({"plan": np.array([[1.0, np.inf], [2.0, 0.0]])}, "ego.positions: contains NaN"),
+    ({"state": [0.0, 0.0, 28.0]}, "states: expected shape"),
+    ({"modes": 2}, r"models\[0\]: expected a PredictedModel of 2 steps x 3"),
+])
+def test_bad_calls_are_input_errors(bad, match):
+    """A call that does not fit the object, or whose plan is not K finite rows of two, is refused
+    with the argument named (never reshaped, never scored as no risk)."""
+    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
+    realtime = RealtimeFRS(engine, steps=2, batch=2)
+    model = random_cases.random_model(np.random.default_rng(1), 2, bad.get("modes", 3))
+    count = bad.get("count", 1)
+    plan = bad.get("plan", np.zeros((2, 2)))
+    with pytest.raises(InputError, match=match):
+        realtime.assess([model] * count, [bad.get("state", [0.0, 0.0, 28.0, 0.0])] * count, [plan] * count)
+
+
+@pytest.mark.parametrize("key", ["steps", "batch", "modes"])
+def test_empty_sizes_are_refused_at_construction(key):
+    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
+    with pytest.raises(InputError, match=key):
+        RealtimeFRS(engine, **{"steps": 2, key: 0})

@@ -9,8 +9,9 @@ import os
 import numpy as np
 import pytest
 
+from predictor.constants import KEEP, LEFT, RIGHT
 from predictor.data.features import build_features
-from predictor.data.samples import KEEP, LEFT, RIGHT, extract, lane_change_labels
+from predictor.data.samples import extract, lane_change_labels
 from warpfrs.cli import main
 from warpfrs.errors import InputError
 

@@ -1,8 +1,8 @@
 """The online risk loop on a tiny grid, with a test double in place of the trained predictor."""
 import numpy as np
 import pytest
-
 from fake_predictor import RecordingPredictor
+
 from predictor.data.features import build_features
 from scenarios import risk_loop
 from scenarios.cutin import CutIn

@@ -1,4 +1,4 @@
-"""The case file of `warpfrs propagate` (DESIGN.md section 4): parse, validate, run.
+"""The case file of `warpfrs propagate` (docs/engine.md, "The case file"): parse, validate, run.
 
 Every problem is reported as an `InputError` naming the key, before any kernel runs.
 """
@@ -7,16 +7,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from warpfrs.collision import Vehicle, check_mode
 from warpfrs.constraints import Constraints
-from warpfrs.collision import Vehicle
 from warpfrs.engine import MAPPINGS
 from warpfrs.errors import InputError
+from warpfrs.frs import Result, propagate
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
-from warpfrs.frs import Result, propagate
+from warpfrs.values import number, numbers
 
-KEYS = {"grid", "inputs", "dt", "steps", "mapping", "constraints", "initial", "model", "vehicle", "ego"}
+KEYS = {"grid", "inputs", "dt", "steps", "mapping", "constraints", "initial", "model", "vehicle", "ego", "collision"}
 REQUIRED = ("steps", "initial", "model", "ego")
 
 
@@ -35,6 +36,7 @@ class Case:
     vehicle: Vehicle
     ego: Vehicle
     ego_positions: np.ndarray
+    collision: str = "product"
 
     @classmethod
     def load(cls, path: str) -> "Case":
@@ -43,11 +45,11 @@ class Case:
             with open(path) as fh:
                 text = fh.read()
         except OSError as exc:
-            raise InputError(f"{path}: cannot read the case file ({exc.strerror})")
+            raise InputError(f"{path}: cannot read the case file ({exc.strerror})") from None
         try:
             data = json.loads(text, parse_constant=_reject_constant)
         except json.JSONDecodeError as exc:
-            raise InputError(f"{path}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}")
+            raise InputError(f"{path}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
         return cls.from_dict(data)
 
     @classmethod
@@ -67,8 +69,7 @@ class Case:
         if mapping not in MAPPINGS:
             raise InputError(f"mapping: unknown mapping {mapping!r}; expected one of {', '.join(MAPPINGS)}")
         dt = data.get("dt", 0.4)
-        if not _is_number(dt) or dt <= 0:
-            raise InputError(f"dt: must be a positive number, got {dt!r}")
+        dt = number(dt, "dt", positive=True)
         grid = _grid(data.get("grid"))
         inputs = _inputs(data.get("inputs"))
         constraints = Constraints.parse(data["constraints"]) if "constraints" in data else Constraints()
@@ -80,13 +81,15 @@ class Case:
         ego = _vehicle(ego_data, "ego", allowed={"length", "width", "positions"})
         if "positions" not in ego_data:
             raise InputError("ego.positions: missing")
-        positions = _matrix(ego_data["positions"], "ego.positions", (steps, 2))
-        return cls(grid, inputs, float(dt), steps, mapping, constraints, initial, model, vehicle, ego, positions)
+        positions = numbers(ego_data["positions"], "ego.positions", (steps, 2))
+        collision = check_mode(data.get("collision", "product"))
+        return cls(grid, inputs, float(dt), steps, mapping, constraints, initial, model, vehicle, ego, positions,
+                   collision)
 
     def run(self, device: str = "cpu", kernel: str = "scatter") -> Result:
         return propagate(self.model, self.initial, self.ego_positions, steps=self.steps, grid=self.grid,
                          inputs=self.inputs, dt=self.dt, mapping=self.mapping, constraints=self.constraints,
-                         vehicle=self.vehicle, ego=self.ego, device=device, kernel=kernel)
+                         vehicle=self.vehicle, ego=self.ego, device=device, kernel=kernel, collision=self.collision)
 
 
 def parse_model(value, steps: int, inputs: Inputs):
@@ -110,22 +113,6 @@ def parse_model(value, steps: int, inputs: Inputs):
 
 def _reject_constant(name: str):
     raise InputError(f"case: {name} is not allowed (numbers must be finite)")
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-
-
-def _matrix(value, key: str, shape: tuple) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{key}: expected {shape[0]} x {shape[1]} numbers")
-    if arr.shape != shape:
-        raise InputError(f"{key}: expected shape {shape[0]} x {shape[1]}, got {list(arr.shape)}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{key}: contains NaN or infinity")
-    return arr
 
 
 def _axes(value, key: str, names: tuple) -> list:
@@ -158,4 +145,4 @@ def _vehicle(value, key: str, allowed: set) -> Vehicle:
     try:
         return Vehicle(**size)
     except InputError as exc:
-        raise InputError(str(exc).replace("vehicle.", f"{key}.", 1))
+        raise InputError(str(exc).replace("vehicle.", f"{key}.", 1)) from None

@@ -6,6 +6,7 @@ Every handler returns an exit status. A user mistake (`InputError`, a missing fi
 with status 2 and one line on stderr, never a traceback and never a partial output file.
 """
 import argparse
+import contextlib
 import importlib
 import sys
 
@@ -28,6 +29,19 @@ DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
 def command_parser(sub, command: str, help: str) -> argparse.ArgumentParser:
     """The parser of one command, with `help` as its one line in `warpfrs --help` and its description."""
     return sub.add_parser(command, help=help.replace("%", "%%"), description=help)
+
+
+@contextlib.contextmanager
+def flags_for(*names):
+    """Inside, an InputError about a library parameter in `names` ("v_diff: must be ...") is
+    re-raised naming the command-line flag that set it ("--v-diff: must be ...")."""
+    try:
+        yield
+    except InputError as exc:
+        key, sep, rest = str(exc).partition(": ")
+        if sep and key in names:
+            raise InputError(f"--{key.replace('_', '-')}: {rest}") from None
+        raise
 
 
 def add_device(parser) -> None:

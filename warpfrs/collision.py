@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from warpfrs.errors import InputError
+from warpfrs.values import number, numbers
 
 MODES = ("product", "first_hit")
 
@@ -30,13 +31,19 @@ class Vehicle:
     def __post_init__(self):
         for key in ("length", "width"):
             value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
-                raise InputError(f"vehicle.{key}: must be a positive number, got {value!r}")
+            number(value, f"vehicle.{key}", positive=True)
 
 
 def half_extents(vehicle: Vehicle, ego: Vehicle) -> tuple:
     """((Ls + Le) / 2, (Ws + We) / 2) in m: how close the centres may come on each axis."""
     return (vehicle.length + ego.length) / 2, (vehicle.width + ego.width) / 2
+
+
+def check_plan(ego_positions, steps: int) -> np.ndarray:
+    """The ego's planned centres at steps 1..K in the grid frame as (K, 2) float64 (m), or
+    InputError: exactly K rows of two finite numbers (a transposed or flat plan is refused, never
+    reshaped)."""
+    return numbers(ego_positions, "ego.positions", (steps, 2))
 
 
 def check_mode(mode: str) -> str:

@@ -1,4 +1,4 @@
-"""Which inputs a state may use (DESIGN.md section 3, "Admissibility").
+"""Which inputs a state may use (docs/engine.md, "Admissibility").
 
 Input (ax, ay) is inadmissible in a state with velocity (vx, vy) when, over dt, the new velocity
 vx' = vx + ax dt, vy' = vy + ay dt leaves [lo - step/2, hi + step/2] of its axis (always checked), or
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from warpfrs.errors import InputError
+from warpfrs.values import number
 
 
 @dataclass(frozen=True)
@@ -32,10 +33,7 @@ class Constraints:
     def __post_init__(self):
         for key in ("a_max", "v_switch", "heading_max"):
             value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
-                raise InputError(f"constraints.{key}: must be a finite number, got {value!r}")
-            if value <= 0:
-                raise InputError(f"constraints.{key}: must be > 0, got {value}")
+            number(value, f"constraints.{key}", positive=True)
         if self.heading_max >= np.pi / 2:
             raise InputError(f"constraints.heading_max: must be < pi/2, got {self.heading_max}")
         for key in ("forward", "acceleration", "heading"):

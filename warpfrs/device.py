@@ -1,4 +1,4 @@
-"""Warp start-up and device choice: "auto", "cpu", "cuda", "cuda:N" (DESIGN.md section 6)."""
+"""Warp start-up and device choice: "auto", "cpu", "cuda", "cuda:N"."""
 import os
 import sys
 import tempfile

@@ -16,6 +16,7 @@ from warpfrs.grid import Grid, Inputs
 from warpfrs.kernels import collision as collision_kernels
 from warpfrs.kernels import lattice, reductions
 from warpfrs.kernels import steps as step_kernels
+from warpfrs.values import number
 
 MAPPINGS = ("split", "nearest")
 KERNELS = ("scatter", "gather")
@@ -30,8 +31,7 @@ class Engine:
                  mapping: str = "split", device: str = "cpu"):
         if mapping not in MAPPINGS:
             raise InputError(f"mapping: unknown mapping {mapping!r}; expected one of {', '.join(MAPPINGS)}")
-        if not isinstance(dt, (int, float)) or isinstance(dt, bool) or not np.isfinite(dt) or dt <= 0:
-            raise InputError(f"dt: must be a positive number, got {dt!r}")
+        dt = number(dt, "dt", positive=True)
         self.wp = init_warp()
         self.grid, self.inputs, self.constraints = grid, inputs, constraints
         self.dt, self.mapping, self.device = float(dt), mapping, device
@@ -40,6 +40,7 @@ class Engine:
         self._admissible = self._admissible_host = None
         self._no_list = self.wp.zeros(1, dtype=self.wp.int32, device=device)  # placeholders in Sources
         self._no_box = self.wp.zeros(1, dtype=self.wp.vec4i, device=device)
+        self._no_plan = self.wp.zeros((1, 1), dtype=self.wp.vec2, device=device)
         self._no_rows = self.wp.zeros((1, 1), dtype=self.wp.int32, device=device)
 
     def _lattice(self):
@@ -80,17 +81,32 @@ class Engine:
         stuck = [(adm * q_k[None, None, :]).sum(axis=2) <= 0 for q_k in q_host]
         return support.boxes(self.grid, self.inputs, self.dt, support.initial_box(p0), stuck)
 
-    def run(self, q, p0: np.ndarray, kernel: str = "scatter"):
+    def absorber(self, plans=None, vehicle: Vehicle = None, ego: Vehicle = None):
+        """The kernels' `Absorb` argument: the first-hit collision mode against the ego's planned
+        centres `plans` ((K, 2), or (B, K, 2) for a batch, grid frame, m) with the two boxes
+        (default 4 m x 2 m); `plans` None: the product mode, nothing absorbed."""
+        wp, A = self.wp, lattice.Absorb()
+        A.half = wp.vec2(*half_extents(vehicle or Vehicle(), ego or Vehicle()))
+        if plans is None:
+            A.on, A.ego = 0, self._no_plan
+        else:
+            plans = np.asarray(plans, dtype=np.float32)
+            A.on, A.ego = 1, wp.array(plans.reshape((-1,) + plans.shape[-2:]), dtype=wp.vec2, device=self.device)
+        return A
+
+    def run(self, q, p0: np.ndarray, kernel: str = "scatter", absorb=None):
         """Propagate p0 (grid.shape) with q (K, n_u) on the device.
 
         Each step launches only over the index box that can hold mass (`boxes`); on the CPU the
-        scatter kernel runs over the list of states that carry mass instead. Returns
-        (p, outside, stuck): p a Warp array (K + 1, n_states) float32 with p[0] = p0, outside
-        (cumulative) and stuck float64 NumPy arrays (K + 1,).
+        scatter kernel runs over the list of states that carry mass instead. absorb: the
+        first-hit mode (`absorber`), or None for the product mode. Returns (p, outside, stuck,
+        hit): p a Warp array (K + 1, n_states) float32 with p[0] = p0, outside and hit
+        (cumulative) and stuck float64 NumPy arrays (K + 1,); sum(p[k]) + outside[k] + hit[k] = 1.
         """
         if kernel not in KERNELS:
             raise InputError(f"kernel: unknown kernel {kernel!r}; expected one of {', '.join(KERNELS)}")
         wp, L, dev = self.wp, self.lattice, self.device
+        absorb = absorb or self.absorber()
         steps, n_u = q.shape
         assert n_u == self.inputs.size, "q must have one column per input"
         n = self.grid.size
@@ -98,32 +114,26 @@ class Engine:
         p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
         wp.copy(p, wp.array(p0.reshape(1, n).astype(np.float32), dtype=wp.float32, device=dev))
         z = self.normalisers(q)
-        outside = np.zeros(steps + 1)
-        stuck = np.zeros(steps + 1)
         if kernel == "scatter":
-            out_acc = wp.zeros((1, steps + 1, BUCKETS), dtype=wp.float64, device=dev)
-            stuck_acc = wp.zeros((1, steps + 1, BUCKETS), dtype=wp.float64, device=dev)
-        else:
-            largest = max(support.box_size(b) for b in box)
-            leak_out = wp.zeros(largest, dtype=wp.float32, device=dev)
-            leak_stuck = wp.zeros(largest, dtype=wp.float32, device=dev)
-            partial = wp.zeros((largest + CHUNK - 1) // CHUNK, dtype=wp.float64, device=dev)
-        for k in range(steps):
-            if kernel == "scatter":
+            tallies = [wp.zeros((1, steps + 1, BUCKETS), dtype=wp.float64, device=dev) for _ in range(3)]
+            for k in range(steps):
                 self.scatter_step(p.reshape((1,) + p.shape), q.reshape((1,) + q.shape), z.reshape((1,) + z.shape),
-                                  out_acc, stuck_acc, k, [box[k]])
-            else:
-                self.gather_step(p[k], q[k], z[k], p[k + 1], box[k + 1])
-                src_lo, src_n = box_args(wp, box[k])
-                size = support.box_size(box[k])
-                wp.launch(step_kernels.leak, dim=size, inputs=[L, p[k], q[k], z[k], src_lo, src_n, leak_out, leak_stuck],
-                          device=dev)
-                outside[k + 1] = self._deterministic_sum(leak_out, size, partial)
-                stuck[k + 1] = self._deterministic_sum(leak_stuck, size, partial)
-        if kernel == "scatter":
-            outside = out_acc.numpy()[0].sum(axis=1)
-            stuck = stuck_acc.numpy()[0].sum(axis=1)
-        return p, np.cumsum(outside), stuck
+                                  *tallies[:2], k, [box[k]], absorb, tallies[2])
+            outside, stuck, hit = (t.numpy()[0].sum(axis=1) for t in tallies)
+            return p, np.cumsum(outside), stuck, np.cumsum(hit)
+        largest = max(support.box_size(b) for b in box)
+        leaks = [wp.zeros(largest, dtype=wp.float32, device=dev) for _ in range(3)]  # outside, stuck, hit
+        partial = wp.zeros((largest + CHUNK - 1) // CHUNK, dtype=wp.float64, device=dev)
+        tally = np.zeros((3, steps + 1))
+        for k in range(steps):
+            self.gather_step(p[k], q[k], z[k], p[k + 1], box[k + 1], absorb, k + 1, leaks[2])
+            src_lo, src_n = box_args(wp, box[k])
+            size = support.box_size(box[k])
+            wp.launch(step_kernels.leak, dim=size, device=dev,
+                      inputs=[L, p[k], q[k], z[k], src_lo, src_n, leaks[0], leaks[1]])
+            for row, count in enumerate((size, size, support.box_size(box[k + 1]) if absorb.on else 0)):
+                tally[row, k + 1] = self._deterministic_sum(leaks[row], count, partial)
+        return p, np.cumsum(tally[0]), tally[1], np.cumsum(tally[2])
 
     def normalisers(self, q, z=None):
         """Z (K, velocity cells): each step's admissible box probability per velocity cell, one
@@ -135,16 +145,17 @@ class Engine:
         wp.launch(step_kernels.normaliser, dim=z.shape, inputs=[self.admissible_device(), q, z], device=self.device)
         return z
 
-    def scatter_step(self, p, q, z, outside, stuck, k: int, boxes: list) -> None:
+    def scatter_step(self, p, q, z, outside, stuck, k: int, boxes: list, absorb, hit) -> None:
         """Move k -> k + 1 of B vehicles by the scatter kernel (p[:, k + 1] zeroed by the caller).
 
-        p (B, K + 1, N), q (B, K, n_u), z (B, K, velocity cells), outside / stuck (B, K + 1,
-        BUCKETS); boxes: each vehicle's support box at step k. On CUDA the launch walks the boxes;
-        on the CPU, where each of a state's 63 empty threads costs ~13 ns, the states with mass.
+        p (B, K + 1, N), q (B, K, n_u), z (B, K, velocity cells), outside / stuck / hit (B, K + 1,
+        BUCKETS); boxes: each vehicle's support box at step k; absorb: see `absorber`. On CUDA
+        the launch walks the boxes; on the CPU, where each of a state's 63 empty threads costs
+        ~13 ns, the states with mass.
         """
         sources, count = self.sources(p[:, k], boxes)
         self.wp.launch(step_kernels.scatter, dim=(count, self.inputs.size), device=self.device,
-                       inputs=[self.lattice, p, q, z, outside, stuck, k, sources])
+                       inputs=[self.lattice, p, q, z, outside, stuck, k, sources, absorb, hit])
 
     def sources(self, p_k, boxes: list) -> tuple:
         """The states a launch over p_k (B, N) covers, and how many: each vehicle's support box
@@ -168,11 +179,14 @@ class Engine:
         S.offsets = wp.array(offsets, dtype=wp.int32, device=dev)
         return S, int(offsets[-1])
 
-    def gather_step(self, p_k, q_k, z, p_next, next_box: tuple) -> None:
-        """One move by the gather kernel into p_next, over the target cells in `next_box`."""
+    def gather_step(self, p_k, q_k, z, p_next, next_box: tuple, absorb, step: int, absorbed) -> None:
+        """One move by the gather kernel into p_next (step `step`), over the target cells in
+        `next_box`; with `absorb` on, the mass of absorbed cells goes to absorbed[t], t the
+        cell's place in the box."""
         wp, L, dev = self.wp, self.lattice, self.device
         lo, n = box_args(wp, next_box)
-        wp.launch(step_kernels.gather, dim=support.box_size(next_box), inputs=[L, p_k, q_k, z, p_next, lo, n], device=dev)
+        wp.launch(step_kernels.gather, dim=support.box_size(next_box), device=dev,
+                  inputs=[L, p_k, q_k, z, p_next, lo, n, absorb, step, absorbed])
 
     def _deterministic_sum(self, values, count: int, partial) -> float:
         chunks = (count + CHUNK - 1) // CHUNK

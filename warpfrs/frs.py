@@ -3,19 +3,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from warpfrs.collision import Vehicle, check_mode, check_plan, combine
 from warpfrs.constraints import Constraints
-from warpfrs.collision import Vehicle
 from warpfrs.engine import Engine
 from warpfrs.errors import InputError
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.outputs import atomic_write
+from warpfrs.values import integer
 
 
 @dataclass
 class Result:
-    """One FRS: p (K+1, nx, ny, nvx, nvy) float32 with p[0] the initial distribution; outside and
-    stuck (K+1,); q (K, n_ax, n_ay) box probabilities; collision_step (K,) P_k; collision P_col."""
+    """One FRS: p (K+1, nx, ny, nvx, nvy) float32 with p[0] the initial distribution; outside,
+    stuck and hit (K+1,); q (K, n_ax, n_ay) box probabilities; collision_step (K,) P_k;
+    collision P_col, under the collision `mode`. hit is the absorbed mass (cumulative; zeros in
+    the product mode), so sum(p[k]) + outside[k] + hit[k] = 1."""
 
     p: np.ndarray
     outside: np.ndarray
@@ -23,19 +26,30 @@ class Result:
     q: np.ndarray
     collision_step: np.ndarray
     collision: float
+    hit: np.ndarray = None
+    mode: str = "product"
     position: np.ndarray = field(repr=False, default=None)  # (K+1, nx, ny) summed over velocities
 
+    def __repr__(self) -> str:
+        """The scalars and the shapes, not the 5-D array."""
+        steps = ", ".join(f"{v:.4g}" for v in self.collision_step)
+        return (f"Result({self.mode}: collision={self.collision:.6g}, collision_step=[{steps}], "
+                f"outside={self.outside[-1]:.3g}, stuck={self.stuck.sum():.3g}, "
+                f"p: {self.p.dtype} {tuple(self.p.shape)}, q: {tuple(self.q.shape)})")
+
     def save(self, path: str) -> None:
-        """Write the NPZ of DESIGN.md section 4 atomically (no partial file on failure)."""
+        """Write the NPZ of docs/engine.md ("The NPZ file") atomically (no partial file on failure)."""
         with atomic_write(path) as fh:
-            np.savez(fh, p=self.p, outside=self.outside, stuck=self.stuck, q=self.q,
-                     collision_step=self.collision_step, collision=np.float64(self.collision))
+            np.savez(fh, p=self.p, outside=self.outside, stuck=self.stuck, hit=self.hit, q=self.q,
+                     collision_step=self.collision_step, collision=np.float64(self.collision),
+                     mode=np.str_(self.mode))
 
 
 def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid: Grid = None,
               inputs: Inputs = None, dt: float = 0.4, mapping: str = "split",
               constraints: Constraints = None, vehicle: Vehicle = None, ego: Vehicle = None,
-              device: str = "cpu", kernel: str = "scatter", engine: Engine = None) -> Result:
+              device: str = "cpu", kernel: str = "scatter", engine: Engine = None,
+              collision: str = "product") -> Result:
     """Run the FRS of one surrounding vehicle and its collision probability with the ego plan.
 
     Args:
@@ -48,22 +62,28 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
         device: a Warp device string ("cpu", "cuda:0").
         kernel: "scatter" (atomic adds) or "gather" (deterministic).
         engine: reuse an `Engine` (its lattice and device win over the arguments above).
+        collision: "product" (the paper's P_col = 1 - prod(1 - P_k)) or "first_hit" (overlapping
+            mass absorbed after each move, P_col = sum P_k, exact under the chain).
     """
+    check_mode(collision)
     if engine is None:
         engine = Engine(grid or Grid.paper(), inputs or Inputs.paper(), constraints or Constraints(),
                         dt, mapping, device)
     steps = _check_steps(model, steps)
-    ego_positions = np.asarray(ego_positions, dtype=float)
-    if ego_positions.shape != (steps, 2) or not np.all(np.isfinite(ego_positions)):
-        raise InputError(f"ego.positions: expected {steps} x 2 finite numbers, got shape {list(ego_positions.shape)}")
+    ego_positions = check_plan(ego_positions, steps)
+    vehicle, ego = vehicle or Vehicle(), ego or Vehicle()
     p0 = initial.distribution(engine.grid, engine.mapping)
-    p, outside, stuck, q = model.run(engine, p0, steps, kernel)
+    absorb = engine.absorber(ego_positions if collision == "first_hit" else None, vehicle, ego)
+    p, outside, stuck, q, hit = model.run(engine, p0, steps, kernel, absorb)
     marginal = engine.position_marginal(p)
-    p_step = engine.collision(marginal, vehicle or Vehicle(), ego or Vehicle(), ego_positions)
+    if collision == "first_hit":
+        p_step = np.diff(hit)
+    else:
+        p_step = engine.collision(marginal, vehicle, ego, ego_positions)
     g = engine.grid
     return Result(p=p.numpy().reshape((steps + 1,) + g.shape), outside=outside, stuck=stuck,
                   q=q.reshape((steps,) + engine.inputs.shape), collision_step=p_step,
-                  collision=float(1.0 - np.prod(1.0 - p_step)),
+                  collision=float(combine(p_step, collision)), hit=hit, mode=collision,
                   position=marginal.numpy().reshape(steps + 1, g.x.n, g.y.n))
 
 
@@ -71,8 +91,7 @@ def _check_steps(model, steps) -> int:
     model_steps = getattr(model, "steps", None)
     if steps is None:
         steps = model_steps
-    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
-        raise InputError(f"steps: must be a positive integer, got {steps!r}")
+    steps = integer(steps, "steps")
     if model_steps is not None and model_steps != steps:
         raise InputError(f"model: has {model_steps} steps but steps = {steps}")
     return steps

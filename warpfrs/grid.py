@@ -1,4 +1,4 @@
-"""The discrete state and input spaces of the FRS (DESIGN.md section 3).
+"""The discrete state and input spaces of the FRS (docs/engine.md, "Grid").
 
 An axis is `(lo, hi, step)` with cell centres lo, lo + step, ..., hi. The state grid is
 (x, y, vx, vy) in the surrounding vehicle's road frame at time t (metres, m/s), flattened with x
@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from warpfrs.errors import InputError
+from warpfrs.values import number
 
 
 @dataclass(frozen=True)
@@ -24,8 +25,7 @@ class Axis:
     def __post_init__(self):
         for key in ("lo", "hi", "step"):
             value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
-                raise InputError(f"{self.name}: {key} must be a finite number, got {value!r}")
+            number(value, f"{self.name}.{key}")
         if self.step <= 0:
             raise InputError(f"{self.name}: step must be > 0, got {self.step}")
         if self.lo > self.hi:

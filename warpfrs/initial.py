@@ -1,4 +1,4 @@
-"""The distribution at time t, p[0] (DESIGN.md section 4, `initial`).
+"""The distribution at time t, p[0] (docs/engine.md, "The case file": `initial`).
 
 Either a known state (x, y, vx, vy), mapped onto the grid with the run's mapping, or an independent
 normal per axis whose cell masses are CDF differences over each cell's extent, normalised to 1.
@@ -12,22 +12,9 @@ import numpy as np
 
 from warpfrs.errors import InputError
 from warpfrs.grid import Grid
+from warpfrs.values import numbers
 
 AXIS_NAMES = ("x", "y", "vx", "vy")
-
-
-def _four_numbers(value, key: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float) if _is_number_list(value) else None
-    if arr is None or arr.shape != (4,):
-        raise InputError(f"{key}: expected 4 numbers, got {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{key}: must be finite, got {value!r}")
-    return arr
-
-
-def _is_number_list(value) -> bool:
-    return isinstance(value, (list, tuple, np.ndarray)) and all(
-        isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) for v in value)
 
 
 def point_cells(grid: Grid, mapping: str, states) -> tuple:
@@ -87,12 +74,12 @@ class Initial:
         if (self.state is None) == (self.mean is None):
             raise InputError("initial: give either 'state' or 'mean' and 'std'")
         if self.state is not None:
-            object.__setattr__(self, "state", tuple(_four_numbers(self.state, "initial.state")))
+            object.__setattr__(self, "state", tuple(numbers(self.state, "initial.state", (4,))))
         else:
             if self.std is None:
                 raise InputError("initial.std: missing (required with 'mean')")
-            object.__setattr__(self, "mean", tuple(_four_numbers(self.mean, "initial.mean")))
-            std = _four_numbers(self.std, "initial.std")
+            object.__setattr__(self, "mean", tuple(numbers(self.mean, "initial.mean", (4,))))
+            std = numbers(self.std, "initial.std", (4,))
             if np.any(std <= 0):
                 raise InputError(f"initial.std: must be > 0, got {list(std)}")
             object.__setattr__(self, "std", tuple(std))
@@ -129,7 +116,7 @@ class Initial:
         masses = []
         for name, axis, mu, sigma in zip(AXIS_NAMES, grid.axes, self.mean, self.std):
             c = axis.centres
-            cdf = np.vectorize(lambda v: 0.5 * math.erfc(-(v - mu) / (sigma * math.sqrt(2.0))))
+            cdf = np.vectorize(lambda v, mu=mu, sigma=sigma: 0.5 * math.erfc(-(v - mu) / (sigma * math.sqrt(2.0))))
             m = cdf(c + axis.step / 2) - cdf(c - axis.step / 2)
             if m.sum() <= 0:
                 raise InputError(f"initial.mean: {name} = {mu} puts no mass on the grid")

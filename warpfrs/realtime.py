@@ -26,7 +26,7 @@ with the engine's exact boxes, so the answer never depends on the shortcut.
 import numpy as np
 
 from warpfrs import support
-from warpfrs.collision import Vehicle, half_extents
+from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.errors import InputError
 from warpfrs.initial import Initial, point_cells
@@ -34,6 +34,7 @@ from warpfrs.kernels import collision as collision_kernels
 from warpfrs.kernels import lattice, reductions, staging
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import BoxIntegrals, PredictedModel
+from warpfrs.values import integer, numbers
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter", "auto")
@@ -55,7 +56,7 @@ class RealtimeFRS:
 
     def __init__(self, engine: Engine, steps: int, modes: int = 3, batch: int = 1, vehicle: Vehicle = None,
                  ego: Vehicle = None, kernel: str = None, boxes: bool = None, run: int = None,
-                 scatter_moves: int = None):
+                 scatter_moves: int = None, branchless: bool = None, schedule=None, collision: str = "product"):
         """kernel: "factored" (the default on CUDA), "scatter", or "auto" (the default on the CPU:
         per move, the scatter over the states with mass when they are few, else factored).
         boxes: let the scatter kernel walk the launch regions (its CUDA launch, the default there)
@@ -64,7 +65,17 @@ class RealtimeFRS:
         `RUN_ONE` for one vehicle, `RUN_MANY` for a batch. scatter_moves: how many first moves the
         factored kernel runs as one thread per transfer with atomics (`steps.scatter_region`),
         one launch instead of two where the regions are still small; by default on CUDA
-        `SCATTER_ONE` for one vehicle, `SCATTER_MANY` for a batch, none on the CPU."""
+        `SCATTER_ONE` for one vehicle, `SCATTER_MANY` for a batch, none on the CPU.
+        branchless: build the factored kernels in their GPU form (loads masked, not skipped; see
+        `factored.specialised`); by default on CUDA only. schedule: with kernel "auto", a fixed
+        choice per move (True: factored, False: scatter) instead of the cost rule; the tests use
+        these two to run every form on the CPU. collision: "product" (P_k the overlapping mass
+        of each step, summed after the steps) or "first_hit" (the overlapping mass absorbed as
+        each step is written; P_k the first-hit mass)."""
+        self.collision = check_mode(collision)
+        steps = integer(steps, "steps")
+        modes = integer(modes, "modes")
+        batch = integer(batch, "batch")
         on_cpu = engine.device == "cpu"
         self.kernel = kernel or ("auto" if on_cpu else "factored")
         if self.kernel not in KERNELS:
@@ -72,6 +83,10 @@ class RealtimeFRS:
         if self.kernel == "auto" and not on_cpu:
             raise InputError("kernel: 'auto' chooses each step on the host, so it runs on the CPU only")
         self.engine, self.steps, self.modes, self.batch = engine, steps, modes, batch
+        self.branchless = not on_cpu if branchless is None else bool(branchless)
+        if schedule is not None and (self.kernel != "auto" or len(schedule) != steps):
+            raise InputError(f"schedule: a choice per move ({steps}) for kernel 'auto' only")
+        self.schedule = None if schedule is None else tuple(bool(s) for s in schedule)
         self.run = run or (RUN_ONE if batch == 1 else RUN_MANY)
         if scatter_moves is None:
             scatter_moves = 0 if on_cpu else SCATTER_ONE if batch == 1 else SCATTER_MANY
@@ -110,14 +125,17 @@ class RealtimeFRS:
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
         self._summary = self._summary_host.numpy()
         self._summary_out = wp.array(ptr=self._summary_host.ptr, shape=(B * 3 * K,), dtype=wp.float64, device=dev)
+        self._absorb = engine.absorber(None, vehicle, ego)
+        if self.collision == "first_hit":  # against the staged plans
+            self._absorb.on, self._absorb.ego = 1, self._in.views["ego"]
         self._p_flat = self.p.reshape((B * (K + 1) * n,))
         if self.kernel != "scatter":  # the factored step: its kernels, tables and shares q(u) / Z(v)
             self._kernels, self._bits = self._specialised()
             self._tables = self._velocity_sources()
             self._c = wp.zeros(B * K * n_u * nvel, dtype=wp.float32, device=dev)
-        if self.kernel != "factored":  # the scatter's off-grid and stuck mass, spread over buckets
-            self.outside = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
-            self.stuck = wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
+        if self.kernel != "factored":  # the scatter's off-grid, stuck and absorbed mass, spread over buckets
+            self.outside, self.stuck, self.hit = (wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
+                                                  for _ in range(3))
         self._stuck_cells = [~engine.admissible_table().any(axis=2)] * K
         self._plans = _Plans(engine, self._stuck_cells)
         self._strides = np.cumprod((engine.grid.shape[1:] + (1,))[::-1])[::-1]  # flat index of (ix, iy, ivx, ivy)
@@ -138,18 +156,23 @@ class RealtimeFRS:
         The host side is vectorised over the vehicles and runs once per call, before the launches."""
         e, K, B = self.engine, self.steps, self.batch
         count = len(models)
-        assert 0 < count <= B and len(states) == len(ego_positions) == count, "batch size"
-        assert all(len(m.weights) == K for m in models), "one mixture per step"
+        if not 0 < count <= B:
+            raise InputError(f"models: {count} vehicles given; this RealtimeFRS takes 1 to {B} a call")
+        if len(states) != count or len(ego_positions) != count:
+            raise InputError(f"states, ego_positions: {len(states)} and {len(ego_positions)} given for {count} models")
+        for b, m in enumerate(models):
+            if not isinstance(m, PredictedModel) or m.weights.shape != (K, self.modes):
+                raise InputError(f"models[{b}]: expected a PredictedModel of {K} steps x {self.modes} maneuvers")
+        states = numbers(states, "states", (count, 4))
+        plans = np.stack([check_plan(plan, K) for plan in ego_positions])     # (count, K, 2)
         host, rows, cells = self._in.host, count * K, count * MAX_CELLS
         for name in ("weights", "mean", "std", "rho"):
-            values = np.concatenate([getattr(m, name) for m in models])      # (count K, M, ...)
-            assert values.shape[1] == self.modes, "model shape must match the buffers"
-            host[name][:rows] = values
+            host[name][:rows] = np.concatenate([getattr(m, name) for m in models])      # (count K, M, ...)
         index, weight = point_cells(e.grid, e.mapping, states)                 # (count, 16, 4), (count, 16)
         flat = index @ self._strides + self._vehicle_offsets[:count, None]
         host["cell_index"][:cells] = np.where(weight > 0, flat, -1).ravel()
         host["cell_mass"][:cells] = weight.ravel()
-        host["ego"][:count] = np.asarray(ego_positions, dtype=float).reshape(count, K, 2)
+        host["ego"][:count] = plans
         if count < B:  # unused slots: no initial cells, nothing to place
             host["cell_index"][cells:] = -1
         live = weight[..., None] > 0
@@ -168,7 +191,7 @@ class RealtimeFRS:
         p_step = summary[:, :K].copy()
         unforeseen = ~plan[-1] & ((summary[:, K:2 * K] > 0) | (summary[:, 2 * K:] > 0))
         for b in np.flatnonzero(unforeseen.any(axis=1)):
-            p_step[b] = self._exact(b, states[b], ego_positions[b])
+            p_step[b] = self._exact(b, states[b], plans[b])
         return p_step
 
     def _stage_regions(self, lo, n, x_start, y_start, foreseen) -> np.ndarray:
@@ -213,7 +236,11 @@ class RealtimeFRS:
         e, K = self.engine, self.steps
         b = int(b)
         p0 = Initial(state=tuple(state)).distribution(e.grid, e.mapping)
-        p, _, _ = e.run(self.q[b * K:(b + 1) * K], p0, "scatter")
+        first_hit = self.collision == "first_hit"
+        absorb = e.absorber(plan if first_hit else None, self.vehicle, self.ego_size)
+        p, _, _, hit = e.run(self.q[b * K:(b + 1) * K], p0, "scatter", absorb)
+        if first_hit:
+            return np.diff(hit)
         return e.collision(e.position_marginal(p), self.vehicle, self.ego_size, np.asarray(plan, dtype=float))
 
     def replay(self) -> None:
@@ -248,7 +275,7 @@ class RealtimeFRS:
                              f"{e.inputs.ax.n}")
         table = e.admissible_table().reshape(-1, e.inputs.ax.n, e.inputs.ay.n).transpose(1, 2, 0)
         bits = self.wp.array(factored.admissible_rows(table), dtype=self.wp.int32, device=e.device)
-        return factored.specialised(e.inputs.ax.n, e.inputs.ay.n, e.device != "cpu", self.run), bits
+        return factored.specialised(e.inputs.ax.n, e.inputs.ay.n, self.branchless, self.run), bits
 
     def _velocity_sources(self) -> tuple:
         """The factored kernel's tables of velocity sources, vx then vy (see `velocity_sources`)."""
@@ -299,7 +326,7 @@ class RealtimeFRS:
         v, staged = self._in.views, self._in.staged
         scatters = self.kernel != "factored"
         if scatters:
-            for arr in (self.p, self.outside, self.stuck):
+            for arr in (self.p, self.outside, self.stuck, self.hit):
                 arr.zero_()
         words = self._in.words
         wp.launch(staging.place, dim=max(B * MAX_CELLS, self.summary.size, words[0].size), device=dev,
@@ -320,10 +347,13 @@ class RealtimeFRS:
                 self._scatter_step(k, q, z)
         if self.kernel != "scatter":
             self._unforeseen()
-        wp.launch(collision_kernels.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
-                  inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width, self.summary])
+        if self.collision == "product":  # (first_hit absorbed P_k as the steps were written)
+            wp.launch(collision_kernels.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
+                      inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width,
+                              self.summary])
         if scatters:
-            wp.launch(reductions.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.summary], device=dev)
+            wp.launch(reductions.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.hit, self.summary],
+                      device=dev)
         wp.launch(staging.read_back, dim=self.summary.size, inputs=[self._summary_flat, self._summary_out], device=dev)
 
     def _factored_now(self, k: int) -> bool:
@@ -332,6 +362,8 @@ class RealtimeFRS:
         of its mid and target regions; a narrow mixture keeps the support far inside the region."""
         if self.kernel != "auto":
             return self.kernel == "factored" and k >= self.scatter_moves
+        if self.schedule is not None:
+            return self.schedule[k]
         live = np.count_nonzero(self.p.numpy()[:, k])
         cells = int(self._in.host["mid_offsets"][k, -1] + self._in.host["offsets"][k + 1, -1])
         return live * AUTO_SCATTER_US >= cells * AUTO_FACTORED_US
@@ -354,7 +386,7 @@ class RealtimeFRS:
                           self._h])
         wp.launch(longitudinal, dim=self._sizes("runs", k + 1), device=dev,
                   inputs=[L, self.p, z, k, src, mid, dst, views["runs"][k + 1], vx_moves, vx_shares, self._h,
-                          self.summary])
+                          self.summary, self._absorb])
 
     def _scatter_step(self, k: int, q, z) -> None:
         e, wp = self.engine, self.wp
@@ -365,12 +397,13 @@ class RealtimeFRS:
                 rows += -(-self._sizes("cells", then) // e.inputs.size)
             wp.launch(step_kernels.scatter_region, dim=(rows, e.inputs.size), device=e.device,
                       inputs=[e.lattice, self.p, q, z, k, self._sources(k), sources, self._sources(max(then, 0)), then,
-                              rows, self.summary])
+                              rows, self._absorb, self.summary])
         elif not self.use_boxes:  # the engine's CPU launch: the states with mass, no fixed capacity
-            e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch)
+            e.scatter_step(self.p, q, z, self.outside, self.stuck, k, [None] * self.batch, self._absorb, self.hit)
         else:
             wp.launch(step_kernels.scatter, dim=(self._sizes("cells", k), e.inputs.size), device=e.device,
-                      inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k)])
+                      inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k), self._absorb,
+                              self.hit])
 
 
 class _Packed:

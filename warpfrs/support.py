@@ -17,6 +17,12 @@ from warpfrs.grid import Grid, Inputs
 SLACK = 1e-3  # index units; float32 rounding of f is ~1e-5 at most, the split snap 1e-4
 
 
+def displacement(v, a, dt: float):
+    """Metres moved in dt from velocity v (m/s) at acceleration a (m/s^2): the trapezoid rule
+    (2 v + a dt) dt / 2 of the engine's transitions (arrays broadcast)."""
+    return (2 * v + a * dt) * dt / 2
+
+
 def initial_box(p0: np.ndarray) -> tuple:
     """The tight box of the nonzero cells of p0 (grid.shape)."""
     return cells_box(np.argwhere(p0))
@@ -41,8 +47,8 @@ def next_box(grid: Grid, inputs: Inputs, dt: float, box: tuple, may_stick) -> tu
         new_lo[..., vel] = np.floor(lo[..., vel] + a_axis.lo * dt / v_axis.step - SLACK)
         new_hi[..., vel] = np.floor(hi[..., vel] + a_axis.hi * dt / v_axis.step + SLACK) + 1
         step = grid.axes[pos].step
-        d_lo = (2 * v_lo + a_axis.lo * dt) * dt / 2 / step
-        d_hi = (2 * v_hi + a_axis.hi * dt) * dt / 2 / step
+        d_lo = displacement(v_lo, a_axis.lo, dt) / step
+        d_hi = displacement(v_hi, a_axis.hi, dt) / step
         new_lo[..., pos] = np.floor(lo[..., pos] + np.minimum(d_lo, d_hi) - SLACK)
         new_hi[..., pos] = np.floor(hi[..., pos] + np.maximum(d_lo, d_hi) + SLACK) + 1
     stick = np.asarray(may_stick)[..., None]
@@ -117,7 +123,7 @@ def _advance_rows(grid: Grid, inputs: Inputs, dt: float, pos: int, vel: int, row
     p_axis, v_axis = grid.axes[pos], grid.axes[vel]
     acc = (inputs.ax if pos == 0 else inputs.ay).centres
     n_vel = v_axis.n
-    d = (2 * v_axis.centres[None, :] + acc[:, None] * dt) * dt / 2 / p_axis.step       # (n_a, n_vel) cells
+    d = displacement(v_axis.centres[None, :], acc[:, None], dt) / p_axis.step       # (n_a, n_vel) cells
     live = (rows_lo <= rows_hi)[None]
     src_lo = np.where(live, rows_lo[None] + np.floor(d - SLACK).astype(int)[:, None], EMPTY)      # (n_a, B, n_vel)
     src_hi = np.where(live, rows_hi[None] + np.floor(d + SLACK).astype(int)[:, None] + 1, -EMPTY)
@@ -149,7 +155,7 @@ def _launch_form(grid: Grid, pairs: list, stuck):
     B = pairs[0][0].shape[0]
     lo, n = np.zeros((B, 4), dtype=int), np.zeros((B, 4), dtype=int)
     starts = []
-    for axis, (pos, vel), (rows_lo, rows_hi) in zip((0, 1), ((0, 2), (1, 3)), pairs):
+    for (pos, vel), (rows_lo, rows_hi) in zip(((0, 2), (1, 3)), pairs):
         live = rows_lo <= rows_hi
         first = np.where(live.any(axis=1), live.argmax(axis=1), 0)
         last = np.where(live.any(axis=1), live.shape[1] - 1 - live[:, ::-1].argmax(axis=1), -1)

@@ -8,7 +8,7 @@ from warpfrs.cli import command_parser
 
 
 def register(sub, command: str, help: str):
-    """Add `warpfrs data generate | extract | stats`."""
+    """Add `warpfrs data generate | extract | stats | import-commonroad`."""
     data = command_parser(sub, command, help)
     data_sub = data.add_subparsers(dest="data_command", required=True)
     p = data_sub.add_parser(
@@ -37,6 +37,18 @@ def register(sub, command: str, help: str):
     p = data_sub.add_parser("stats", help="vehicle and lane-change statistics vs highD's figures")
     p.add_argument("folders", nargs="+", metavar="DIR", help="folders of NN_tracks.csv, ...")
     p.set_defaults(func=_stats)
+
+    p = data_sub.add_parser(
+        "import-commonroad",
+        help="CommonRoad scenario files (e.g. NGSIM US-101) -> highD-format recordings")
+    p.add_argument("paths", nargs="+", metavar="PATH",
+                   help="CommonRoad XML files; recording NN is the NN-th (DIR/sources.csv)")
+    p.add_argument("-o", "--out", required=True, help="output folder for NN_tracks.csv, ...")
+    p.add_argument("--frame-rate", type=float, default=10.0,
+                   help="output frame rate, Hz, a multiple of 5 (default 10, the NGSIM rate)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the recordings already in the output folder")
+    p.set_defaults(func=_import_commonroad)
 
 
 def _generate(args) -> int:
@@ -67,7 +79,8 @@ def _extract(args) -> int:
     """Handler of `warpfrs data extract`: writes the NPZ atomically (no partial file on error)."""
     import numpy as np
 
-    from predictor.data.samples import LABELS, extract
+    from predictor.constants import MANEUVERS
+    from predictor.data.samples import extract
     from warpfrs.outputs import atomic_write, check_output
 
     out = check_output(args.out if args.out.endswith(".npz") else args.out + ".npz", "-o", ".npz",
@@ -76,9 +89,9 @@ def _extract(args) -> int:
                      stride=args.stride)
     with atomic_write(out) as fh:
         np.savez(fh, **arrays)
-    counts = np.bincount(arrays["label"], minlength=len(LABELS))
+    counts = np.bincount(arrays["label"], minlength=len(MANEUVERS))
     print(f"wrote {len(arrays['label'])} samples to {out} ("
-          + ", ".join(f"{name} {c}" for name, c in zip(LABELS, counts)) + ")")
+          + ", ".join(f"{name} {c}" for name, c in zip(MANEUVERS, counts)) + ")")
     return 0
 
 
@@ -87,4 +100,25 @@ def _stats(args) -> int:
     from predictor.data.stats import format_summary, summarise
 
     print(format_summary(summarise(args.folders)))
+    return 0
+
+
+def _import_commonroad(args) -> int:
+    """Handler of `warpfrs data import-commonroad`: one line on stderr per file left out."""
+    import sys
+
+    from predictor.data.commonroad import import_files
+
+    def report(path, reason):
+        from tqdm import tqdm
+
+        tqdm.write(f"warpfrs data import-commonroad: {path}: {reason}", file=sys.stderr)
+
+    done = import_files(args.paths, args.out, args.frame_rate, args.overwrite, report)
+    vehicles = sum(r.vehicles for _, _, r in done)
+    skipped = [sum(getattr(r, k) for _, _, r in done)
+               for k in ("no_trajectory", "too_short", "off_road")]
+    print(f"wrote {len(done)} of {len(args.paths)} recordings ({vehicles} vehicles; left out: "
+          f"{skipped[0]} obstacles without a trajectory, {skipped[1]} tracks too short, "
+          f"{skipped[2]} vehicles off the road) to {args.out}")
     return 0

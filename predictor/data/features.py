@@ -28,11 +28,8 @@ Outputs (one sample; ``samples`` stacks them with a leading N axis):
 """
 import numpy as np
 
-HISTORY = 11          # points, t - 2.0 s .. t
-STEP = 0.2            # s between history points
-GRID_ROWS = 13        # longitudinal cells
-GRID_COLS = 3         # left, own, right lane
-CELL = 4.572          # m, 15 ft
+from predictor.constants import CELL, GRID_COLS, GRID_ROWS, HISTORY
+
 CENTRE_ROW = GRID_ROWS // 2
 OWN_COL = 1
 

@@ -1,4 +1,4 @@
-"""Conversion of highD tracks (image frame) to the road frame of DESIGN.md.
+"""Conversion of highD tracks (image frame) to the road frame (docs/engine.md, "Frame").
 
 Road frame of a carriageway: x along the driving direction, y positive to the driver's left, the
 vehicle's centre, metres. Origins: y = 0 on the carriageway's right edge marking (the outermost

@@ -31,15 +31,12 @@ driver's left; metres, seconds):
 """
 import numpy as np
 
-from predictor.data.features import CELL, GRID_ROWS, HISTORY, STEP, build_features
+from predictor.constants import CELL, FUTURE_EVERY, GRID_ROWS, HISTORY, HORIZON, LEFT, MANEUVERS, RIGHT, STEP
+from predictor.data.features import build_features
 from predictor.data.highd import read_folder
 from predictor.data.road_frame import lane_bounds, to_road_frame
 from warpfrs.errors import InputError
 
-FUTURE_STEPS = 5       # future points, STEP * 2 apart: 0.4 .. 2.0 s
-FUTURE_EVERY = 2       # history steps per future step (0.4 s / 0.2 s)
-KEEP, LEFT, RIGHT = 0, 1, 2
-LABELS = ("keep", "left", "right")
 SPLITS = {"train": (0.0, 0.8), "val": (0.8, 0.9), "test": (0.9, 1.0)}
 NEIGHBOUR_REACH = (GRID_ROWS / 2 + 1) * CELL  # m, vehicles farther ahead or behind are not gathered
 
@@ -121,7 +118,7 @@ def candidates(scenes: list[Scene], stride: int):
     out = []
     for s, scene in enumerate(scenes):
         d = frames_per_step(scene.recording)
-        back, ahead = (HISTORY - 1) * d, FUTURE_STEPS * FUTURE_EVERY * d
+        back, ahead = (HISTORY - 1) * d, HORIZON * FUTURE_EVERY * d
         for k, track in enumerate(scene.tracks):
             i = np.arange(back, len(track.frame) - ahead)
             i = i[track.frame[i] % stride == 0]
@@ -144,10 +141,10 @@ def vehicle_split(scenes: list[Scene], cand: np.ndarray, split: str, rng) -> np.
 
 def balanced(labels: np.ndarray, rng) -> np.ndarray:
     """Sorted indices of an equal-size random draw (without replacement) from each label."""
-    pools = [np.flatnonzero(labels == c) for c in range(len(LABELS))]
+    pools = [np.flatnonzero(labels == c) for c in range(len(MANEUVERS))]
     n = min(len(p) for p in pools)
     if n == 0:
-        empty = LABELS[[len(p) for p in pools].index(0)]
+        empty = MANEUVERS[[len(p) for p in pools].index(0)]
         raise InputError(f"cannot balance: no '{empty}' samples")
     return np.sort(np.concatenate([rng.choice(p, n, replace=False) for p in pools]))
 
@@ -161,14 +158,14 @@ def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True) 
            "frame": np.zeros(n, np.int32), "label": cand[:, 3].astype(np.int64),
            "length": np.zeros(n, np.float32), "width": np.zeros(n, np.float32)}
     for name in ("fut", "fut_vel", "fut_acc"):
-        out[name] = np.zeros((n, FUTURE_STEPS, 2), np.float32)
+        out[name] = np.zeros((n, HORIZON, 2), np.float32)
     rows = tqdm(cand, desc="samples", unit="sample", disable=not progress)
     for j, (s, k, i, _) in enumerate(rows):
         scene = scenes[s]
         track = scene.tracks[k]
         d = frames_per_step(scene.recording)
         past = np.arange(i - (HISTORY - 1) * d, i + 1, d)
-        future = i + FUTURE_EVERY * d * np.arange(1, FUTURE_STEPS + 1)
+        future = i + FUTURE_EVERY * d * np.arange(1, HORIZON + 1)
         here = track.position[i]
         others = scene.others_at(track.frame[i], k, here[0])
         features = build_features(track.position[past], track.velocity[past],

@@ -1,7 +1,7 @@
 """Predictor models: LC-LSTM (maneuvers), A-LSTM (accelerations), CS-LSTM (baseline), by CLI name."""
 from predictor.models.a_lstm import ALSTM, ALSTMConfig
-from predictor.models.cs_lstm import CSConfig, CSLSTM
-from predictor.models.lc_lstm import LCConfig, LCLSTM
+from predictor.models.cs_lstm import CSLSTM, CSConfig
+from predictor.models.lc_lstm import LCLSTM, LCConfig
 
 MODELS = {cls.name: cls for cls in (LCLSTM, ALSTM, CSLSTM)}
 

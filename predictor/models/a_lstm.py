@@ -15,9 +15,10 @@ from dataclasses import dataclass, field, replace
 import torch
 from torch import nn
 
+from predictor.constants import DT, HORIZON, MANEUVERS
 from predictor.distributions import BivariateNormal, modes_last
 from predictor.models.encoder import Decoder, EncoderConfig, SceneEncoder
-from predictor.models.inputs import FUT_DT, HORIZON, MANEUVERS, Batch, InputStats
+from predictor.models.inputs import Batch, InputStats
 from predictor.propagation import VARIANCE_RULES, propagate
 
 
@@ -26,7 +27,7 @@ class ALSTMConfig:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     decoder: int = 128  # decoder LSTM size
     horizon: int = HORIZON  # K future steps
-    dt: float = FUT_DT  # s per future step
+    dt: float = DT  # s per future step
     variance_rule: str = "accumulate"  # "paper" | "accumulate", see predictor.propagation
     stats: InputStats = field(default_factory=InputStats)
 

@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 import torch
 from torch import nn
 
+from predictor.constants import DT, HORIZON, MANEUVERS, STEP
 from predictor.distributions import BivariateNormal, BivariateNormalMixture, modes_last
 from predictor.models.encoder import Decoder, EncoderConfig, SceneEncoder
-from predictor.models.inputs import FUT_DT, HIST_DT, HORIZON, MANEUVERS, Batch, InputStats
+from predictor.models.inputs import Batch, InputStats
 
 LON_MANEUVERS = ("normal", "braking")
 
@@ -75,8 +76,8 @@ class CSLSTM(nn.Module):
 
     def lon_label(self, batch: Batch) -> torch.Tensor:
         """(B,) long: 1 (braking) where mean future speed < braking_ratio * mean past speed (along x)."""
-        v_past = (batch.hist[:, -1, 0] - batch.hist[:, 0, 0]) / ((batch.hist.shape[1] - 1) * HIST_DT)
-        v_fut = batch.fut[:, -1, 0] / (batch.fut.shape[1] * FUT_DT)
+        v_past = (batch.hist[:, -1, 0] - batch.hist[:, 0, 0]) / ((batch.hist.shape[1] - 1) * STEP)
+        v_fut = batch.fut[:, -1, 0] / (batch.fut.shape[1] * DT)
         return (v_fut < self.cfg.braking_ratio * v_past).long()
 
     def loss(self, batch: Batch) -> torch.Tensor:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from predictor.models.inputs import GRID
+from predictor.constants import GRID_COLS, GRID_ROWS
 
 LEAK = 0.1  # LeakyReLU slope throughout
 
@@ -34,7 +34,7 @@ class EncoderConfig:
 
     @property
     def social_features(self) -> int:
-        rows = GRID[0] - 2 - 2  # 3x3 conv, then 3x1 conv, along x
+        rows = GRID_ROWS - 2 - 2  # 3x3 conv, then 3x1 conv, along x
         return self.conv2 * ((rows + 2 - 2) // 2 + 1)  # 2x1 max pool with padding 1
 
     @property
@@ -71,7 +71,7 @@ class SocialPooling(nn.Module):
     def forward(self, nbrs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         B = nbrs.shape[0]
         h = self.encoder(nbrs[mask])  # (P, H) for the P present neighbours
-        grid = h.new_zeros(B, *GRID, self.hidden).masked_scatter(mask.unsqueeze(-1), h)  # (B, 13, 3, H)
+        grid = h.new_zeros(B, GRID_ROWS, GRID_COLS, self.hidden).masked_scatter(mask.unsqueeze(-1), h)  # (B, 13, 3, H)
         s = grid.permute(0, 3, 1, 2)  # (B, H, 13, 3)
         s = nn.functional.leaky_relu(self.conv1(s), LEAK)  # (B, C1, 11, 1)
         s = nn.functional.leaky_relu(self.conv2(s), LEAK)  # (B, C2, 9, 1)

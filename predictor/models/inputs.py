@@ -1,6 +1,6 @@
 """Model inputs: the sample arrays of the data pipeline (issue 3) as one typed batch of tensors.
 
-Units and frame: the road frame of DESIGN.md (x along the driving direction, y positive to the
+Units and frame: the road frame of docs/engine.md (x along the driving direction, y positive to the
 driver's left), metres, seconds; positions are relative to the vehicle's own position at time t.
 History: T = 11 points 0.2 s apart (t-2.0 .. t); future: K = 5 points 0.4 s apart (t+0.4 .. t+2.0).
 Neighbours sit on Deo & Trivedi's 13 x 3 grid (13 cells along x, 3 lanes: left, own, right).
@@ -16,14 +16,8 @@ from typing import Mapping
 import numpy as np
 import torch
 
+from predictor.constants import GRID_COLS, GRID_ROWS, HISTORY, HORIZON
 from warpfrs.errors import InputError
-
-HIST_STEPS = 11  # T: history points t-2.0 .. t
-HIST_DT = 0.2  # s between history points
-HORIZON = 5  # K: future points t+0.4 .. t+2.0
-FUT_DT = 0.4  # s between future points (the FRS step dt)
-GRID = (13, 3)  # neighbour grid: cells along x, lanes (left, own, right)
-MANEUVERS = ("keep", "left", "right")  # label 0, 1, 2
 
 # Batch field -> array name in samples.npz.
 ARRAYS = {
@@ -61,10 +55,10 @@ class Batch:
 
     def __post_init__(self):
         B = self.hist.shape[0]
-        assert self.hist.shape == (B, HIST_STEPS, 2), self.hist.shape
+        assert self.hist.shape == (B, HISTORY, 2), self.hist.shape
         assert self.vel.shape == self.acc.shape == self.hist.shape
-        assert self.nbrs.shape == (B, *GRID, HIST_STEPS, 2), self.nbrs.shape
-        assert self.nbrs_mask.shape == (B, *GRID) and self.nbrs_mask.dtype == torch.bool
+        assert self.nbrs.shape == (B, GRID_ROWS, GRID_COLS, HISTORY, 2), self.nbrs.shape
+        assert self.nbrs_mask.shape == (B, GRID_ROWS, GRID_COLS) and self.nbrs_mask.dtype == torch.bool
         assert self.can_left.shape == self.can_right.shape == self.lane_dev.shape == (B,)
         assert self.fut is None or self.fut.shape == (B, HORIZON, 2)
         assert self.label is None or self.label.shape == (B,)
@@ -100,9 +94,9 @@ class Batch:
         if missing:
             raise InputError(f"{source}: missing array(s) {', '.join(missing)}")
         n = len(arrays[ARRAYS["hist"]])
-        expect = {"hist": (n, HIST_STEPS, 2), "vel": (n, HIST_STEPS, 2), "acc": (n, HIST_STEPS, 2),
-                  "nbrs": (n, *GRID, HIST_STEPS, 2), "nbrs_mask": (n, *GRID), "can_left": (n,),
-                  "can_right": (n,), "lane_dev": (n,), "fut": (n, HORIZON, 2), "label": (n,)}
+        expect = {"hist": (n, HISTORY, 2), "vel": (n, HISTORY, 2), "acc": (n, HISTORY, 2),
+                  "nbrs": (n, GRID_ROWS, GRID_COLS, HISTORY, 2), "nbrs_mask": (n, GRID_ROWS, GRID_COLS),
+                  "can_left": (n,), "can_right": (n,), "lane_dev": (n,), "fut": (n, HORIZON, 2), "label": (n,)}
         out = {}
         for key in wanted:
             a = np.asarray(arrays[ARRAYS[key]])
@@ -121,7 +115,8 @@ class Batch:
         if NBRS_VALID in arrays:
             valid = np.asarray(arrays[NBRS_VALID])
             if valid.shape != expect["nbrs"][:-1]:
-                raise InputError(f"{source}: array {NBRS_VALID} has shape {valid.shape}, expected {expect['nbrs'][:-1]}")
+                raise InputError(f"{source}: array {NBRS_VALID} has shape {valid.shape}, "
+                                 f"expected {expect['nbrs'][:-1]}")
             out["nbrs_mask"] &= torch.from_numpy(valid.astype(bool).all(-1))
         return cls(**out)
 
@@ -175,7 +170,7 @@ class InputStats:
 
         nbrs = batch.nbrs[batch.nbrs_mask]  # (P, T, 2) present neighbours only
         if len(nbrs) == 0:
-            nbrs = torch.zeros(1, HIST_STEPS, 2)
+            nbrs = torch.zeros(1, HISTORY, 2)
         (hm, hs), (am, as_), (nm, ns) = (stats(x.reshape(-1, 2), 0) for x in (batch.hist, batch.acc, nbrs))
         fm, fs = stats(batch.fut, 0)  # (K, 2) each
         return cls(tuple(hm), tuple(hs), tuple(am), tuple(as_), tuple(nm), tuple(ns),

@@ -13,8 +13,9 @@ from dataclasses import dataclass, field
 import torch
 from torch import nn
 
+from predictor.constants import HORIZON, MANEUVERS
 from predictor.models.encoder import LEAK, Decoder, EncoderConfig, SceneEncoder
-from predictor.models.inputs import HORIZON, MANEUVERS, Batch, InputStats
+from predictor.models.inputs import Batch, InputStats
 
 
 @dataclass(frozen=True)

@@ -1,20 +1,15 @@
 """The collision sums (docs/engine.md, "Collision"): the FRS mass on the position cells whose
 centre overlaps the ego's box, |x - xe| < (Ls + Le) / 2 and |y - ye| < (Ws + We) / 2.
 
-`overlap_span` is the one overlap rule: the engine's `collision_sum` (over the position marginal)
-and the real-time `collision_direct` (over each step's sheared region) both sum over its spans.
+`lattice.overlaps` is the one overlap rule: the engine's `collision_sum` (over the position
+marginal) and the real-time `collision_direct` (over each step's sheared region) both sum over
+its spans (`overlap_span`), and the first-hit mode absorbs by it (`lattice.absorbs`).
 """
 import warp as wp
 
-from warpfrs.kernels.lattice import Lattice, Sources, centre, velocity_rows
+from warpfrs.kernels.lattice import Lattice, Sources, overlaps, velocity_rows
 
 wp.set_module_options({"enable_backward": False})
-
-
-@wp.func
-def overlaps(L: Lattice, axis: int, i: int, e: float, half: float) -> bool:
-    """Whether the centre of cell i of position axis `axis` lies strictly within `half` of e."""
-    return wp.abs(centre(L, axis, i) - e) < half
 
 
 @wp.func

@@ -22,8 +22,25 @@ cell of its axis (`landing`).
 import numpy as np
 import warp as wp
 
-from warpfrs.kernels.lattice import (Lattice, Sources, SNAP, axis_weight, batch_member, box_cell, centre,
-                                      clear_region, first_source, flat, in_row, snapped, sped, velocity_rows)
+from warpfrs.kernels.lattice import (
+    SNAP,
+    Absorb,
+    Lattice,
+    Sources,
+    absorbs,
+    axis_weight,
+    batch_member,
+    box_cell,
+    centre,
+    clear_region,
+    displacement,
+    first_source,
+    flat,
+    in_row,
+    snapped,
+    sped,
+    velocity_rows,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -34,7 +51,7 @@ MAX_AX = 31  # ax rows of one bit row of admissible inputs (the paper has 9)
 def landing(L: Lattice, axis: int, v: float, a: float):
     """How every cell of position axis `axis` (0 or 1) moves with velocity v and acceleration a:
     its mass lands `off` cells further with weight w0 and off + 1 cells further with weight w1."""
-    d = (v + v + a * L.dt) * 0.5 * L.dt / L.step[axis]
+    d = displacement(L, axis, v, a)
     if L.split != 0:
         g = snapped(d)
         off = int(wp.floor(g))
@@ -327,10 +344,11 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
     def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=float), k: int, src: Sources,
                      mid: Sources, dst: Sources, runs: wp.array(dtype=int), vx_moves: wp.array2d(dtype=wp.vec4i),
                      vx_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float),
-                     summary: wp.array2d(dtype=wp.float64)):
+                     summary: wp.array2d(dtype=wp.float64), A: Absorb):
         """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each
         cell, plus the cell's own mass where it cannot move (z[b, k, its velocity] = 0; added to
-        summary[b, K + k], the stuck mass of step k + 1). One thread per run of cells along x
+        summary[b, K + k], the stuck mass of step k + 1); on cells that `A` absorbs, that mass
+        goes to summary[b, k] (P_k) and the cell holds 0. One thread per run of cells along x
         (runs: the runs' prefix sums over the vehicles). Regions are sheared. Threads past the
         runs find themselves past their region's x rows and store nothing (their reads of h are
         clamped); as in `lateral`, only with longer runs do they return at once."""
@@ -368,9 +386,16 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
                     totals[j] += own
                     if own > 0.0:
                         wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(own))
+        absorbed = float(0.0)
         for j in range(run):
             if rx + j < width:
-                p[b, k + 1, flat(L, ix + j, iy, ivx, ivy)] = totals[j]
+                value = totals[j]
+                if absorbs(L, A, b, k + 1, ix + j, iy):
+                    absorbed += value
+                    value = 0.0
+                p[b, k + 1, flat(L, ix + j, iy, ivx, ivy)] = value
+        if absorbed > 0.0:
+            wp.atomic_add(summary, b, k, wp.float64(absorbed))
 
     _SPECIALISED[key] = (normaliser, lateral, longitudinal)
     return _SPECIALISED[key]

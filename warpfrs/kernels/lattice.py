@@ -110,13 +110,20 @@ def axis_weight(L: Lattice, f: float, n: int, clamp: int, t: int) -> float:
     return w
 
 @wp.func
-def moved(L: Lattice, axis: int, i: int, v: float, a: float) -> float:
-    """Fractional index, on position axis 0 or 1, of cell i's centre after dt (trapezoid rule).
-
-    Written as i + displacement / step, which keeps float32 rounding at the displacement's scale.
-    """
+def displacement(L: Lattice, axis: int, v: float, a: float) -> float:
+    """Cells that a point moves along position axis 0 or 1 in dt at velocity v with acceleration
+    a: the trapezoid rule (v + v') dt / 2 over the cell size, v' = v + a dt."""
     v2 = v + a * L.dt
-    return float(i) + (v + v2) * 0.5 * L.dt / L.step[axis]
+    return (v + v2) * 0.5 * L.dt / L.step[axis]
+
+
+@wp.func
+def moved(L: Lattice, axis: int, i: int, v: float, a: float) -> float:
+    """Fractional index, on position axis 0 or 1, of cell i's centre after dt.
+
+    Written as i + displacement, which keeps float32 rounding at the displacement's scale.
+    """
+    return float(i) + displacement(L, axis, v, a)
 
 @wp.func
 def sped(L: Lattice, axis: int, i: int, a: float) -> float:
@@ -283,11 +290,40 @@ def pick(t: Targets, axis: int, second: int):
     return t.j1[axis], t.w1[axis]
 
 @wp.func
+def overlaps(L: Lattice, axis: int, i: int, e: float, half: float) -> bool:
+    """The collision rule on one position axis (0: x, 1: y): whether the centre of cell i lies
+    strictly within `half` (the summed half extents, m) of the ego's centre coordinate e."""
+    return wp.abs(centre(L, axis, i) - e) < half
+
+
+@wp.struct
+class Absorb:
+    """The first-hit collision mode of a launch (docs/engine.md, "Collision"): mass that lands
+    on a position cell overlapping the ego's box at the target step goes to a `hit` tally instead
+    of the target array. on = 0 (the product mode): nothing is absorbed."""
+
+    on: int
+    ego: wp.array2d(dtype=wp.vec2)  # (B, K): the ego's centre at steps 1..K, each vehicle's grid frame (m)
+    half: wp.vec2                   # (Ls + Le) / 2, (Ws + We) / 2 (m)
+
+
+@wp.func
+def absorbs(L: Lattice, A: Absorb, b: int, step: int, jx: int, jy: int) -> bool:
+    """Whether vehicle b's mass on position cell (jx, jy) at step `step` (1..K) is absorbed."""
+    if A.on == 0:
+        return False
+    e = A.ego[b, step - 1]
+    return overlaps(L, 0, jx, e[0], A.half[0]) and overlaps(L, 1, jy, e[1], A.half[1])
+
+
+@wp.func
 def deposit(L: Lattice, t: Targets, mass: float, dest: wp.array(dtype=float), stride: int, offset: int,
-            outside: wp.array2d(dtype=wp.float64), k: int, bucket: int):
+            outside: wp.array2d(dtype=wp.float64), out_row: int, bucket: int, A: Absorb, b: int, step: int,
+            hit: wp.array2d(dtype=wp.float64), hit_row: int, hit_col: int):
     """Add `mass` over a transfer's landing cells: cell j gets its weight at dest[j * stride +
-    offset]; shares off the grid go to outside[k, bucket] (k < 0: they are not tallied). Zero
-    weights are pruned axis by axis (on the paper grid only 4 of the 16 corners carry weight)."""
+    offset]; shares off the grid go to outside[out_row, bucket] (out_row < 0: they are not tallied); shares
+    on a position cell that `A` absorbs at `step` go to hit[hit_row, hit_col]. Zero weights are
+    pruned axis by axis (on the paper grid only 4 of the 16 corners carry weight)."""
     for cx in range(2):
         jx, wx = pick(t, 0, cx)
         if wx > 0.0:
@@ -295,8 +331,10 @@ def deposit(L: Lattice, t: Targets, mass: float, dest: wp.array(dtype=float), st
                 jy, wy = pick(t, 1, cy)
                 if wy > 0.0:
                     if jx < 0 or jx >= L.n[0] or jy < 0 or jy >= L.n[1]:
-                        if k >= 0:
-                            wp.atomic_add(outside, k, bucket, wp.float64(mass * wx * wy))
+                        if out_row >= 0:
+                            wp.atomic_add(outside, out_row, bucket, wp.float64(mass * wx * wy))
+                    elif absorbs(L, A, b, step, jx, jy):
+                        wp.atomic_add(hit, hit_row, hit_col, wp.float64(mass * wx * wy))
                     else:
                         for ca in range(2):
                             ja, wa = pick(t, 2, ca)

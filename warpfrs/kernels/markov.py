@@ -1,4 +1,4 @@
-"""Warp kernels of the Markov-chain baseline (Althoff et al. 2009; DESIGN.md section 3).
+"""Warp kernels of the Markov-chain baseline (Althoff et al. 2009; docs/engine.md, "The Markov baseline").
 
 The baseline propagates a joint distribution p(i, u) over states and inputs, stored flat as
 i * n_u + u. Each move first mixes the inputs within every state,
@@ -16,8 +16,20 @@ Buffers are only written and read inside the current box, so only the box a move
 """
 import warp as wp
 
-from warpfrs.kernels.lattice import (Lattice, Sources, admissible, box_cell, centre, deposit, flat, input_accel,
-                                      source, targets)
+from warpfrs.kernels.lattice import (
+    Absorb,
+    Lattice,
+    Sources,
+    absorbs,
+    admissible,
+    box_cell,
+    centre,
+    deposit,
+    flat,
+    input_accel,
+    source,
+    targets,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -110,8 +122,9 @@ def clear_box(values: wp.array(dtype=float), n_u: int, L: Lattice, box_lo: wp.ve
 @wp.kernel
 def move(L: Lattice, mixed: wp.array(dtype=float), norm: wp.array2d(dtype=float), n_u: int,
          joint_next: wp.array(dtype=float), outside: wp.array2d(dtype=wp.float64),
-         stuck: wp.array2d(dtype=wp.float64), k: int, S: Sources):
-    """One thread per (source state, input): move its mass by its transition, keeping the input."""
+         stuck: wp.array2d(dtype=wp.float64), k: int, S: Sources, A: Absorb, hit: wp.array2d(dtype=wp.float64)):
+    """One thread per (source state, input): move its mass to step k by its transition, keeping
+    the input; mass on cells that `A` absorbs at step k goes to hit[k, :]."""
     t, u = wp.tid()
     _, ix, iy, ivx, ivy, i = source(L, S, t)
     mass = mixed[i * n_u + u]
@@ -119,13 +132,17 @@ def move(L: Lattice, mixed: wp.array(dtype=float), norm: wp.array2d(dtype=float)
         return
     bucket = (i * 7 + u) % outside.shape[1]
     if norm[ivx * L.n[3] + ivy, 0] <= 0.0:
-        wp.atomic_add(joint_next, i * n_u + u, mass)
+        if absorbs(L, A, 0, k, ix, iy):
+            wp.atomic_add(hit, k, bucket, wp.float64(mass))
+        else:
+            wp.atomic_add(joint_next, i * n_u + u, mass)
         wp.atomic_add(stuck, k, bucket, wp.float64(mass))
         return
     vx = centre(L, 2, ivx)
     vy = centre(L, 3, ivy)
     ax, ay = input_accel(L, u)
-    deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), mass, joint_next, n_u, u, outside, k, bucket)
+    deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), mass, joint_next, n_u, u, outside, k, bucket,
+            A, 0, k, hit, k, bucket)
 
 
 @wp.kernel

@@ -25,11 +25,15 @@ def position_marginal(p: wp.array2d(dtype=float), n_vel: int, marginal: wp.array
     marginal[k, cell] = total
 
 @wp.kernel
-def summarise(stuck: wp.array3d(dtype=wp.float64), summary: wp.array2d(dtype=wp.float64)):
-    """summary[b, K + k - 1] += the scatter's stuck mass of step k, summed over its buckets: the
-    real-time call reads P_k and the stuck mass back in one copy. One thread per (vehicle, step,
-    bucket)."""
+def summarise(stuck: wp.array3d(dtype=wp.float64), hit: wp.array3d(dtype=wp.float64),
+              summary: wp.array2d(dtype=wp.float64)):
+    """summary[b, K + k - 1] += the scatter's stuck mass of step k and summary[b, k - 1] += its
+    absorbed mass (P_k of the first-hit mode), each summed over its buckets: the real-time call
+    reads P_k and the stuck mass back in one copy. One thread per (vehicle, step, bucket)."""
     b, k, bucket = wp.tid()
     value = stuck[b, k, bucket]
     if k > 0 and value != wp.float64(0.0):
         wp.atomic_add(summary, b, stuck.shape[1] - 1 + k - 1, value)
+    absorbed = hit[b, k, bucket]
+    if k > 0 and absorbed != wp.float64(0.0):
+        wp.atomic_add(summary, b, k - 1, absorbed)

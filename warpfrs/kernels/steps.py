@@ -15,9 +15,28 @@ stored.
 """
 import warp as wp
 
-from warpfrs.kernels.lattice import (Lattice, Sources, admissible, axis_targets, axis_weight, box_cell, centre,
-                                     clear_region, corner, covered, deposit, first_source, flat, input_accel, moved,
-                                     source, sped, targets)
+from warpfrs.kernels.lattice import (
+    Absorb,
+    Lattice,
+    Sources,
+    absorbs,
+    admissible,
+    axis_weight,
+    box_cell,
+    centre,
+    clear_region,
+    corner,
+    covered,
+    deposit,
+    displacement,
+    first_source,
+    flat,
+    input_accel,
+    moved,
+    source,
+    sped,
+    targets,
+)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -42,26 +61,42 @@ def normaliser(table: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z:
 
 @wp.func
 def send(L: Lattice, ix: int, iy: int, ivx: int, ivy: int, u: int, share: float, p_next: wp.array(dtype=float),
-         outside: wp.array2d(dtype=wp.float64), k: int, bucket: int):
-    """Input u's share of state (ix, iy, ivx, ivy) to its landing cells, where u is admissible
-    (`deposit`: k < 0 leaves off-grid shares untallied)."""
+         outside: wp.array2d(dtype=wp.float64), out_row: int, bucket: int, A: Absorb, b: int, step: int,
+         hit: wp.array2d(dtype=wp.float64), hit_row: int, hit_col: int):
+    """Input u's share of state (ix, iy, ivx, ivy) to its landing cells at step `step`, where u
+    is admissible (`deposit`: out_row < 0 leaves off-grid shares untallied; `A` absorbs into
+    hit)."""
     vx = centre(L, 2, ivx)
     vy = centre(L, 3, ivy)
     ax, ay = input_accel(L, u)
     if not admissible(L, vx, vy, ax, ay):
         return
     if share > 0.0:
-        deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), share, p_next, 1, 0, outside, k, bucket)
+        deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), share, p_next, 1, 0, outside, out_row, bucket,
+                A, b, step, hit, hit_row, hit_col)
+
+
+@wp.func
+def keep(L: Lattice, i: int, ix: int, iy: int, mass: float, p_next: wp.array(dtype=float), A: Absorb, b: int,
+         step: int, hit: wp.array2d(dtype=wp.float64), hit_row: int, hit_col: int):
+    """The mass of state i that cannot move stays in its cell at `step`, or is absorbed there."""
+    if absorbs(L, A, b, step, ix, iy):
+        wp.atomic_add(hit, hit_row, hit_col, wp.float64(mass))
+    else:
+        wp.atomic_add(p_next, i, mass)
+
 
 @wp.func
 def transfer(L: Lattice, i: int, ix: int, iy: int, ivx: int, ivy: int, u: int, p: wp.array(dtype=float),
              qu: float, z: wp.array(dtype=float), p_next: wp.array(dtype=float),
-             outside: wp.array2d(dtype=wp.float64), stuck: wp.array2d(dtype=wp.float64), k: int):
+             outside: wp.array2d(dtype=wp.float64), stuck: wp.array2d(dtype=wp.float64), k: int, A: Absorb, b: int,
+             hit: wp.array2d(dtype=wp.float64)):
     """State i = (ix, iy, ivx, ivy) sends its share for input u (box probability qu) to its target
-    cells atomically.
+    cells at step k atomically.
 
-    `outside[k, :]` and `stuck[k, :]` receive the mass that leaves the grid or cannot move, spread
-    over buckets (one float64 address would serialise millions of atomics on a GPU).
+    `outside[k, :]`, `stuck[k, :]` and `hit[k, :]` receive the mass that leaves the grid, cannot
+    move, or is absorbed (`A`), spread over buckets (one float64 address would serialise millions
+    of atomics on a GPU).
     """
     bucket = (i * 7 + u) % outside.shape[1]
     mass = p[i]
@@ -70,35 +105,39 @@ def transfer(L: Lattice, i: int, ix: int, iy: int, ivx: int, ivy: int, u: int, p
     zi = z[ivx * L.n[3] + ivy]
     if zi <= 0.0:
         if u == 0:
-            wp.atomic_add(p_next, i, mass)
+            keep(L, i, ix, iy, mass, p_next, A, b, k, hit, k, bucket)
             wp.atomic_add(stuck, k, bucket, wp.float64(mass))
         return
-    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p_next, outside, k, bucket)
+    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p_next, outside, k, bucket, A, b, k, hit, k, bucket)
+
 
 @wp.kernel
 def scatter(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), z: wp.array3d(dtype=float),
-            outside: wp.array3d(dtype=wp.float64), stuck: wp.array3d(dtype=wp.float64), k: int, S: Sources):
+            outside: wp.array3d(dtype=wp.float64), stuck: wp.array3d(dtype=wp.float64), k: int, S: Sources,
+            A: Absorb, hit: wp.array3d(dtype=wp.float64)):
     """Step k -> k + 1 of B vehicles, one thread per state transfer (i, u), i among each vehicle's
     sources (its support box on CUDA; on the CPU, where a thread costs more, the list of states
-    with mass). p (B, K + 1, N), q (B, K, n_u), z (B, K, velocity cells), outside / stuck
+    with mass). p (B, K + 1, N), q (B, K, n_u), z (B, K, velocity cells), outside / stuck / hit
     (B, K + 1, buckets)."""
     t, u = wp.tid()
     if covered(S, t):
         b, ix, iy, ivx, ivy, i = source(L, S, t)
-        transfer(L, i, ix, iy, ivx, ivy, u, p[b, k], q[b, k, u], z[b, k], p[b, k + 1], outside[b], stuck[b], k + 1)
+        transfer(L, i, ix, iy, ivx, ivy, u, p[b, k], q[b, k, u], z[b, k], p[b, k + 1], outside[b], stuck[b], k + 1,
+                 A, b, hit[b])
+
 
 @wp.kernel
 def scatter_region(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), z: wp.array3d(dtype=float),
                    k: int, S: Sources, sources: int, clear: Sources, clear_step: int, threads: int,
-                   summary: wp.array2d(dtype=wp.float64)):
+                   A: Absorb, summary: wp.array2d(dtype=wp.float64)):
     """Move k of the real-time call as `scatter` does it, one thread per transfer (t, u) from
     step k's sheared regions S (t < sources, the capacity), for the moves whose few sources make
     two gathers slower than atomics. p[b, k + 1] must be zero over the cells the move reaches;
-    stuck mass also goes to summary[b, K + k], as in the factored step; off-grid mass is not
-    tallied. A transfer's loads (p, Z, q) issue together, before any test of their values. The
-    threads t >= sources (threads: the launch's first dimension) zero p[b, clear_step] over the
-    regions `clear` instead, the next such move's target (clear_step < 0: none), so that no
-    thread waits on both jobs."""
+    stuck mass also goes to summary[b, K + k], as in the factored step, absorbed mass (`A`) to
+    summary[b, k] (P_k); off-grid mass is not tallied. A transfer's loads (p, Z, q) issue
+    together, before any test of their values. The threads t >= sources (threads: the launch's
+    first dimension) zero p[b, clear_step] over the regions `clear` instead, the next such move's
+    target (clear_step < 0: none), so that no thread waits on both jobs."""
     t, u = wp.tid()
     if t >= sources:
         if clear_step >= 0:
@@ -113,19 +152,18 @@ def scatter_region(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=f
         return
     if zi <= 0.0:
         if u == 0:
-            wp.atomic_add(p, b, k + 1, i, mass)
+            keep(L, i, ix, iy, mass, p[b, k + 1], A, b, k + 1, summary, b, k)
             wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(mass))
         return
-    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p[b, k + 1], summary, -1, 0)
+    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p[b, k + 1], summary, -1, 0, A, b, k + 1, summary, b, k)
+
 
 @wp.func
 def gather_positions(L: Lattice, p: wp.array(dtype=float), tx: int, ty: int, sa: int, sb: int,
                      vx: float, vy: float, ax: float, ay: float, scale: float) -> float:
     """Mass that sources of velocity cell (sa, sb) send to position cell (tx, ty), times scale."""
-    vx2 = vx + ax * L.dt
-    vy2 = vy + ay * L.dt
-    x_first = first_source(L, tx, (vx + vx2) * 0.5 * L.dt / L.step[0])
-    y_first = first_source(L, ty, (vy + vy2) * 0.5 * L.dt / L.step[1])
+    x_first = first_source(L, tx, displacement(L, 0, vx, ax))
+    y_first = first_source(L, ty, displacement(L, 1, vy, ay))
     total = float(0.0)
     for sx in range(wp.max(x_first, 0), wp.min(x_first + 4, L.n[0])):
         wx = axis_weight(L, moved(L, 0, sx, vx, ax), L.n[0], 0, tx)
@@ -140,9 +178,11 @@ def gather_positions(L: Lattice, p: wp.array(dtype=float), tx: int, ty: int, sa:
 
 @wp.kernel
 def gather(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float),
-           z: wp.array(dtype=float), p_next: wp.array(dtype=float), box_lo: wp.vec4i, box_n: wp.vec4i):
+           z: wp.array(dtype=float), p_next: wp.array(dtype=float), box_lo: wp.vec4i, box_n: wp.vec4i,
+           A: Absorb, step: int, absorbed: wp.array(dtype=float)):
     """One thread per target cell of the index box that can receive mass: sum every transfer
-    that reaches it, in a fixed order."""
+    that reaches it, in a fixed order. On a cell that `A` absorbs at `step` the sum goes to
+    absorbed[t] (the t-th cell of the box) instead, for a deterministic sum of the hit mass."""
     t = wp.tid()
     tx, ty, ta, tb = box_cell(box_lo, box_n, t)
     j = flat(L, tx, ty, ta, tb)
@@ -166,6 +206,10 @@ def gather(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float),
                         if wb > 0.0 and zs > 0.0 and admissible(L, vx, vy, ax, ay):
                             total += gather_positions(L, p, tx, ty, sa, sb, vx, vy, ax, ay,
                                                       qu / zs * wa * wb)
+    if A.on != 0:
+        hit = absorbs(L, A, 0, step, tx, ty)
+        absorbed[t] = wp.where(hit, total, 0.0)
+        total = wp.where(hit, 0.0, total)
     p_next[j] = total
 
 @wp.kernel

@@ -18,6 +18,7 @@ from warpfrs.errors import InputError
 from warpfrs.grid import Inputs
 from warpfrs.kernels import markov as kernels
 from warpfrs.kernels import staging
+from warpfrs.values import number, numbers
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,21 +32,14 @@ class MarkovModel:
     priority: Optional[dict] = None
 
     def __post_init__(self):
-        accel = np.asarray(self.accel, dtype=float) if _numbers(self.accel) else None
-        if accel is None or accel.shape != (2,) or not np.all(np.isfinite(accel)):
-            raise InputError(f"model.accel: expected two finite numbers [ax, ay], got {self.accel!r}")
-        object.__setattr__(self, "accel", tuple(accel))
-        if not _numbers([self.gamma]) or not np.isfinite(self.gamma) or self.gamma <= 0:
-            raise InputError(f"model.gamma: must be a positive number, got {self.gamma!r}")
+        object.__setattr__(self, "accel", tuple(numbers(self.accel, "model.accel", (2,))))
+        object.__setattr__(self, "gamma", number(self.gamma, "model.gamma", positive=True))
         if self.priority is not None:
             if not isinstance(self.priority, dict) or set(self.priority) != {"ax", "ay"}:
                 raise InputError("model.priority: expected null or an object with keys 'ax' and 'ay'")
             for axis in ("ax", "ay"):
-                values = self.priority[axis]
-                arr = np.asarray(values, dtype=float) if _numbers(values) else None
                 key = f"model.priority.{axis}"
-                if arr is None or arr.ndim != 1 or not np.all(np.isfinite(arr)):
-                    raise InputError(f"{key}: expected a list of finite numbers")
+                arr = numbers(self.priority[axis], key, (None,))
                 if np.any(arr < 0) or not np.any(arr > 0):
                     raise InputError(f"{key}: must be non-negative and not all zero")
 
@@ -75,17 +69,13 @@ class MarkovModel:
         b = int(np.clip(np.floor((self.accel[1] - inputs.ay.lo) / inputs.ay.step + 0.5), 0, inputs.ay.n - 1))
         return a * inputs.ay.n + b
 
-    def run(self, engine, p0: np.ndarray, steps: int, kernel: str):
+    def run(self, engine, p0: np.ndarray, steps: int, kernel: str, absorb=None):
+        """Propagate the joint chain (absorb: `Engine.absorber`, None for the product mode)."""
         if kernel != "scatter":
             raise InputError(f"kernel: the markov model runs with the scatter kernel only, not {kernel!r}")
         return propagate_joint(engine, p0, self.initial_input(engine.inputs), self.priorities(engine.inputs),
-                               self.gamma, steps)
+                               self.gamma, steps, absorb or engine.absorber())
 
-
-
-def _numbers(value) -> bool:
-    return isinstance(value, (list, tuple, np.ndarray)) and all(
-        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in value)
 
 
 def mixing_tables(engine, prio: np.ndarray, gamma: float) -> tuple:
@@ -104,16 +94,16 @@ def mixing_tables(engine, prio: np.ndarray, gamma: float) -> tuple:
     return engine.tables[key]
 
 
-def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: float, steps: int):
-    """The Markov baseline: p0 on input u0, then `steps` moves of mixing and transport.
+def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: float, steps: int, absorb):
+    """The Markov baseline: p0 on input u0, then `steps` moves of mixing and transport, each
+    absorbing by `absorb` (the first-hit mode, or off).
 
-    Returns (p, outside, stuck, q): p the state marginal (K + 1, n_states) Warp array; q the
-    input marginal after each move's mixing, (K, n_u) NumPy.
+    Returns (p, outside, stuck, q, hit): p the state marginal (K + 1, n_states) Warp array; q the
+    input marginal after each move's mixing, (K, n_u) NumPy; outside and hit cumulative.
     """
     wp, dev, L = engine.wp, engine.device, engine.lattice
 
     n, n_u = engine.grid.size, engine.inputs.size
-    nvx, nvy = engine.grid.vx.n, engine.grid.vy.n
     cells = np.flatnonzero(p0)
     joint = wp.zeros(n * n_u, dtype=wp.float32, device=dev)
     unused = [wp.empty(0, dtype=dtype, device=dev) for dtype in (wp.float64, wp.int32, wp.int32)]  # (real-time)
@@ -126,6 +116,7 @@ def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: fl
     p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
     outside = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
     stuck = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
+    hit = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
     chunks = (n + CHUNK - 1) // CHUNK
     partial = wp.zeros((chunks, n_u), dtype=wp.float64, device=dev)
     q = np.zeros((steps, n_u))
@@ -149,8 +140,9 @@ def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: fl
         wp.launch(kernels.clear_box, dim=support.box_size(box[k + 1]),
                   inputs=[joint_next, n_u, L, next_lo, next_size], device=dev)
         wp.launch(kernels.move, dim=dim, device=dev,
-                  inputs=[L, mixed, norm, n_u, joint_next, outside, stuck, k + 1, sources])
+                  inputs=[L, mixed, norm, n_u, joint_next, outside, stuck, k + 1, sources, absorb, hit])
         joint, joint_next = joint_next, joint
         wp.launch(kernels.state_marginal, dim=support.box_size(box[k + 1]), device=dev,
                   inputs=[L, joint, n_u, p[k + 1], next_lo, next_size])
-    return p, np.cumsum(outside.numpy().sum(axis=1)), stuck.numpy().sum(axis=1), q
+    return (p, np.cumsum(outside.numpy().sum(axis=1)), stuck.numpy().sum(axis=1), q,
+            np.cumsum(hit.numpy().sum(axis=1)))

@@ -13,23 +13,7 @@ import numpy as np
 
 from warpfrs.errors import InputError
 from warpfrs.grid import Inputs
-
-
-def as_array(value, key: str, shape: tuple) -> np.ndarray:
-    """A finite float64 array of exactly `shape` (None entries: any length), or InputError."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{key}: expected numbers of shape {_shape_text(shape)}, got {value!r:.60}")
-    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
-        raise InputError(f"{key}: expected shape {_shape_text(shape)}, got {list(arr.shape)}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{key}: contains NaN or infinity")
-    return arr
-
-
-def _shape_text(shape: tuple) -> str:
-    return " x ".join("M" if s is None else str(s) for s in shape)
+from warpfrs.values import numbers
 
 
 class BoxIntegrals:
@@ -66,12 +50,14 @@ class BoxModel:
     def box_probabilities(self, inputs: Inputs, device):
         raise TypeError(f"{type(self).__name__} must define box_probabilities(inputs, device)")
 
-    def run(self, engine, p0: np.ndarray, steps: int, kernel: str):
-        """Propagate p0 with the engine; q is reported as (K, n_u) NumPy."""
+    def run(self, engine, p0: np.ndarray, steps: int, kernel: str, absorb=None):
+        """Propagate p0 with the engine (absorb: `Engine.absorber`, None for the product mode).
+
+        Returns (p, outside, stuck, q, hit), q reported as (K, n_u) NumPy."""
         q = self.box_probabilities(engine.inputs, engine.device)
         assert q.shape == (steps, engine.inputs.size), "one row of box probabilities per step"
-        p, outside, stuck = engine.run(q, p0, kernel)
-        return p, outside, stuck, q.numpy()
+        p, outside, stuck, hit = engine.run(q, p0, kernel, absorb)
+        return p, outside, stuck, q.numpy(), hit
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,11 +71,11 @@ class PredictedModel(BoxModel):
     rho: np.ndarray
 
     def __post_init__(self):
-        weights = as_array(self.weights, "model.weights", (None, None))
+        weights = numbers(self.weights, "model.weights", (None, None))
         steps, modes = weights.shape
-        mean = as_array(self.mean, "model.mean", (steps, modes, 2))
-        std = as_array(self.std, "model.std", (steps, modes, 2))
-        rho = as_array(self.rho, "model.rho", (steps, modes))
+        mean = numbers(self.mean, "model.mean", (steps, modes, 2))
+        std = numbers(self.std, "model.std", (steps, modes, 2))
+        rho = numbers(self.rho, "model.rho", (steps, modes))
         if np.any(weights < 0):
             raise InputError("model.weights: must not be negative")
         sums = weights.sum(axis=1)

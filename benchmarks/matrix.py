@@ -1,4 +1,4 @@
-"""The transition matrix of one step as triplets, for the sparse peers of `warpfrs bench`.
+"""The transition matrix of one step as triplets, for the sparse peers of `benchmarks.bench`.
 
 The engine never builds this matrix; the benchmark does, so that sparse matrix-vector products
 (scipy, torch) can be timed on exactly the transitions the kernels apply. The structure depends

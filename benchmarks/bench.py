@@ -1,4 +1,4 @@
-"""`warpfrs bench`: kernel timings on the paper grid, with the peers measured in the same run.
+"""Kernel timings on the paper grid, with the peers measured in the same run (`python -m benchmarks`).
 
 Rows: each FRS step (1..K) from a known initial state, launched over its support box, and a dense
 step (all 501,228 states carry mass, whole-grid launch), for the engine's scatter and gather
@@ -8,7 +8,8 @@ baseline; the first launch in a fresh process with an empty kernel cache (compil
 one. Peers: the same step as sparse matrix-vector products, scipy CSR (matrix built beforehand,
 not timed) and torch CSR with the values rebuilt from q on each call (CPU, and CUDA when there),
 and the paper-literal step (the box integral in every transfer thread). Needs only warp and
-numpy; a peer whose package is missing is skipped.
+numpy; a peer whose package is missing is skipped. The set-up (mixture, ego plan, fleet, timing)
+is shared with the scripts beside this module.
 """
 import json
 import statistics
@@ -17,20 +18,23 @@ import sys
 import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
 from warpfrs import support
 from warpfrs.constraints import Constraints
-from warpfrs.device import init_warp, resolve_device
 from warpfrs.collision import Vehicle
+from warpfrs.device import init_warp, resolve_device
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
+from warpfrs.outputs import atomic_write
 from warpfrs.realtime import RealtimeFRS, kernels
 
 INITIAL_STATE = (0.0, 0.0, 28.0, 0.1)  # m, m, m/s, m/s: a cell centre of the paper grid
+ROOT = Path(__file__).resolve().parents[1]  # the checkout, where `benchmarks` is importable
 
 
 def bench_model(steps: int) -> PredictedModel:
@@ -69,12 +73,13 @@ def timed(fn, repeat: int, sync) -> list:
 
 
 def first_launch(device: str, cache_dir: str) -> float:
-    """Seconds from process start to the end of a first 1-step FRS, with this kernel cache."""
+    """Seconds from process start to the end of a first 1-step FRS, with this kernel cache (the
+    child runs in the checkout, so that it imports this module from wherever the caller runs)."""
     code = ("import time; t0 = time.perf_counter(); import warp as wp; "
             f"wp.config.kernel_cache_dir = {cache_dir!r}; "
-            "from warpfrs import bench; bench.one_step(" + repr(device) + "); "
+            "from benchmarks import bench; bench.one_step(" + repr(device) + "); "
             "print(time.perf_counter() - t0)")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, cwd=ROOT)
     if run.returncode != 0:
         raise RuntimeError(f"first-launch child failed: {run.stderr.strip().splitlines()[-1:]}")
     return float(run.stdout.strip().splitlines()[-1])
@@ -92,7 +97,7 @@ def one_step(device: str) -> None:
 
 def transition_triplets(engine: Engine) -> dict:
     """The step's matrix structure on the host: rows, cols, mapping weights, inputs (int/float arrays)."""
-    from warpfrs.kernels import matrix
+    from benchmarks import matrix
 
     wp, dev = engine.wp, engine.device
     n = engine.grid.size
@@ -164,12 +169,14 @@ def torch_peer(t: dict, n: int, nvel: int, device: str):
 
 
 def run_bench(args) -> int:
+    """Time every row with `args` (device, steps, repeat, vehicles, json), print the table and
+    write the JSON; returns the exit status."""
     device = resolve_device(args.device)
     wp = init_warp()
     steps, repeat = args.steps, args.repeat
     grid, inputs = Grid.paper(), Inputs.paper()
     name = wp.get_device(device).name
-    print(f"warpfrs bench on {device} ({name}); paper grid {grid.size:,} states x {inputs.size} inputs, "
+    print(f"warpfrs benchmarks on {device} ({name}); paper grid {grid.size:,} states x {inputs.size} inputs, "
           f"split mapping, {steps} steps, median of {repeat}", flush=True)
     results = {"device": device, "device_name": name, "states": grid.size, "inputs": inputs.size,
                "steps": steps, "repeat": repeat, "date": time.strftime("%Y-%m-%d")}
@@ -187,7 +194,7 @@ def run_bench(args) -> int:
     dense = wp.array(dense / dense.sum(), dtype=wp.float32, device=device)
 
     def frs(kernel):
-        p, _, _ = engine.run(q, p0, kernel)
+        p, _, _, _ = engine.run(q, p0, kernel)
         engine.collision(engine.position_marginal(p), Vehicle(), Vehicle(), ego)
         return p
 
@@ -236,7 +243,7 @@ def run_bench(args) -> int:
     markov = MarkovModel(accel=(0.0, 0.0))
 
     def markov_frs():
-        p, _, _, _ = markov.run(engine, p0, steps, "scatter")
+        p, _, _, _, _ = markov.run(engine, p0, steps, "scatter")
         engine.collision(engine.position_marginal(p), Vehicle(), Vehicle(), ego)
 
     markov_frs()
@@ -261,7 +268,7 @@ def run_bench(args) -> int:
             results[f"torch_csr_{where}"] = {"step_ms": ms, "max_abs_diff_vs_scatter": float(np.abs(y - check).max())}
     print_table(results)
     if args.json:
-        with open(args.json, "w") as fh:
+        with atomic_write(args.json, "w") as fh:
             json.dump(results, fh, indent=1)
     return 0
 
@@ -283,25 +290,28 @@ def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None, m
     acc = wp.zeros((1, 2, BUCKETS), dtype=wp.float64, device=dev)
     out = pair[0, 1]
     if kernel == "literal":
-        from warpfrs.kernels import bvn, literal
+        from benchmarks import literal
+        from warpfrs.kernels import bvn
 
         i = engine.inputs
         fields = (("weights", wp.float64), ("mean", wp.vec2d), ("std", wp.vec2d), ("rho", wp.float64))
         parts = [wp.array(np.asarray(getattr(mixture, name))[0], dtype=dtype, device=dev) for name, dtype in fields]
-        constants = [wp.vec2d(i.ax.lo, i.ay.lo), wp.vec2d(i.ax.step, i.ay.step), *(wp.array(v, dtype=wp.float64, device=dev) for v in bvn.gauss_legendre_genz())]
+        nodes = [wp.array(v, dtype=wp.float64, device=dev) for v in bvn.gauss_legendre_genz()]
+        constants = [wp.vec2d(i.ax.lo, i.ay.lo), wp.vec2d(i.ax.step, i.ay.step), *nodes]
+    absorb = engine.absorber()  # the product mode: nothing absorbed
 
     def move():
         engine.normalisers(q[0], z[0])
         if kernel == "gather":
-            engine.gather_step(pair[0, 0], q[0, 0], z[0, 0], out, dst_box)
+            engine.gather_step(pair[0, 0], q[0, 0], z[0, 0], out, dst_box, absorb, 1, out)
             return out
         out.zero_()
         if kernel == "scatter":
-            engine.scatter_step(pair, q, z, acc, acc, 0, [src_box])
+            engine.scatter_step(pair, q, z, acc, acc, 0, [src_box], absorb, acc)
         else:
             sources, count = engine.sources(pair[:, 0], [src_box])
             wp.launch(literal.literal_scatter, dim=(count, n_u), device=dev,
-                      inputs=[engine.lattice, pair, *parts, *constants, z, acc, acc, 0, sources])
+                      inputs=[engine.lattice, pair, *parts, *constants, z, acc, acc, 0, sources, absorb, acc])
         return out
 
     return move
