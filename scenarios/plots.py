@@ -1,10 +1,17 @@
-"""The paper's figures of an event (matplotlib, imported when called).
+"""The paper's figures of an event and of a sweep (matplotlib, imported when called).
 
-- The FRS of each approach at the assessment time ``t_frs`` (2.4 s) for the predicted time
-  ``t_frs + step dt`` (4.4 s): probability summed over velocities, cells above ``MIN_SHOWN`` (1%)
-  drawn, darker = more likely, in the road frame (x along the road, y left, m), with the boxes at
-  ``t_frs`` (solid) and the actual positions at the predicted time (dashed).
-- P_col(t) of each approach with the crash time and the 20% threshold.
+Event figure:
+
+- The FRS of each approach whose FRS was kept, assessed at ``t_frs`` (2.4 s) for the predicted time
+  t + step dt (t + 2.0 s): probability summed over velocities (%), cells above ``MIN_SHOWN`` (1%)
+  drawn, darker = more likely, in the road frame (x along the road, y to the left, m) at equal
+  scale, with the boxes at t (solid) and at the predicted time (dashed: the ego's plan, the other
+  car's actual position).
+- P_col(t) (%) of each approach with the 20% threshold, each approach's first crossing (star) and
+  the crash time.
+
+Sweep figure: the warning time (crash time minus the first time above 20%) per event and approach.
+Both functions return the ``matplotlib.figure.Figure`` they wrote (no pyplot, no global backend).
 """
 import numpy as np
 
@@ -13,7 +20,16 @@ from scenarios.risk_loop import DT, THRESHOLD
 MIN_SHOWN = 0.01
 LABELS = {"predicted": "prediction-based (ours)", "markov": "Markov baseline (zero input)",
           "markov_measured": "Markov baseline (measured input)"}
-COLOURS = {"ego": "tab:blue", "other": "tab:red"}
+STYLES = {"predicted": "o-", "markov": "s--", "markov_measured": "^:"}
+COLOURS = {"ego": "tab:blue", "other": "tab:red",                          # boxes
+           "predicted": "C0", "markov": "C1", "markov_measured": "C2"}    # P_col lines
+SWEEP_KEYS = {"v_ego": ("ego speed", "m/s"), "v_diff": ("ego speed minus the other car's", "m/s"),
+              "v_lead": ("leader speed", "m/s"), "gap": ("gap, centre to centre", "m"),
+              "decel": ("leader's deceleration", "m/s²")}
+MAP_WIDTH = 9.0    # in, width of a road map's axes
+MARGIN = 6.0       # m along x around the drawn cells and boxes
+DPI = 120
+LEVEL = f"{THRESHOLD:.0%}"   # the alarm level as text, "20%"
 
 
 def _box(ax, centre, event, colour, dashed, label=None):
@@ -24,89 +40,113 @@ def _box(ax, centre, event, colour, dashed, label=None):
                            ls="--" if dashed else "-", label=label))
 
 
-def draw_frs(ax, event, result, grid, approach: str, index: int, step: int, vmax: float):
-    """One FRS panel: assessment ``index``, FRS step ``step`` (1..K)."""
+def _edges(axis, offset: float) -> np.ndarray:
+    """Cell edges (n + 1,) m of a grid axis shifted by the grid frame's ``offset`` (m)."""
+    return offset + axis.lo - axis.step / 2 + axis.step * np.arange(axis.n + 1)
+
+
+def road_window(event, result, grid, approaches, index: int, step: int) -> tuple:
+    """x limits (m) shared by the road maps: both cars at t and t + step dt and every drawn cell of
+    ``approaches``, plus ``MARGIN``."""
     t = result.times[index]
-    p = result.frs[approach][index, step]                          # (nx, ny)
-    ox, oy = result.origin[index]
-    xe = grid.x.centres + ox
-    ye = grid.y.centres + oy
-    x_edges = np.r_[xe - grid.x.step / 2, xe[-1] + grid.x.step / 2]
-    y_edges = np.r_[ye - grid.y.step / 2, ye[-1] + grid.y.step / 2]
-    shown = np.ma.masked_less_equal(p.T, MIN_SHOWN)
-    mesh = ax.pcolormesh(x_edges, y_edges, shown, cmap="Greys", vmin=0.0, vmax=vmax, shading="flat")
+    xs = [getattr(event, who)(when).position[0, 0] + side * event.length / 2
+          for who in ("ego", "other") for when in (t, t + step * DT) for side in (-1, 1)]
+    x_edges = _edges(grid.x, result.origin[index, 0])
+    for name in approaches:
+        cells = np.flatnonzero((result.frs[name][index, step] > MIN_SHOWN).any(axis=1))
+        if len(cells):
+            xs += [x_edges[cells[0]], x_edges[cells[-1] + 1]]
+    return min(xs) - MARGIN, max(xs) + MARGIN
+
+
+def draw_frs(ax, event, result, grid, approach: str, index: int, step: int, vmax: float, x_window):
+    """One road map: the FRS of ``approach`` at assessment ``index`` and step ``step`` (1..K);
+    ``vmax`` (%) tops the colour scale, ``x_window`` (m) the x limits."""
+    t = result.times[index]
     future = t + step * DT
-    for who in ("ego", "other"):
+    ox, oy = result.origin[index]
+    shown = np.ma.masked_less_equal(100 * result.frs[approach][index, step].T, 100 * MIN_SHOWN)   # (ny, nx) %
+    mesh = ax.pcolormesh(_edges(grid.x, ox), _edges(grid.y, oy), shown, cmap="Greys", vmin=0.0, vmax=vmax,
+                         shading="flat")
+    for who, then in (("ego", "plan"), ("other", "actual")):
         motion = getattr(event, who)
         _box(ax, motion(t).position[0], event, COLOURS[who], False, f"{who} at {t:.1f} s")
-        _box(ax, motion(future).position[0], event, COLOURS[who], True, f"{who} at {future:.1f} s (actual)")
+        _box(ax, motion(future).position[0], event, COLOURS[who], True, f"{who} at {future:.1f} s ({then})")
     for y in event.bounds:
         ax.axhline(y, color="0.6", lw=0.8, ls=(0, (6, 4)) if 0 < y < event.bounds[-1] else "-")
-    cells = np.argwhere(p > MIN_SHOWN)
-    x_lo = min(event.ego(t).position[0, 0], x_edges[cells[:, 0]].min() if len(cells) else ox) - 6
-    x_hi = max(event.other(future).position[0, 0], x_edges[cells[:, 0] + 1].max() if len(cells) else ox) + 6
-    ax.set_xlim(x_lo, x_hi)
+    ax.set_xlim(*x_window)
     ax.set_ylim(event.bounds[0] - 0.5, event.bounds[-1] + 0.5)
-    ax.set_aspect("auto")
-    ax.set_title(f"{LABELS[approach]}: FRS at t = {t:.1f} s for {future:.1f} s (cells > 1%)", fontsize=9)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal")
+    ax.set_title(f"{LABELS[approach]}: FRS at t + {step * DT:.1f} s = {future:.1f} s, assessed at t = {t:.1f} s "
+                 f"(cells > {MIN_SHOWN:.0%})", fontsize=9)
+    ax.set_xlabel("x along the road (m)")
+    ax.set_ylabel("y to the left (m)")
     return mesh
 
 
 def draw_collision(ax, result, approaches):
-    """P_col(t) panel with the crash time and the threshold."""
-    styles = {"predicted": "o-", "markov": "s-", "markov_measured": "^--"}
+    """P_col(t) panel (%) with the threshold, each approach's first crossing and the crash time."""
     for name in approaches:
-        ax.plot(result.times, result.p_col[name], styles.get(name, ".-"), ms=3, label=LABELS[name])
-    ax.axhline(THRESHOLD, color="k", lw=0.8, ls=":", label="20% threshold")
-    ax.axvline(result.crash_time, color="tab:red", lw=1.0, ls="--", label=f"crash {result.crash_time:.2f} s")
+        p = 100 * result.p_col[name]
+        t20 = result.t20(name)
+        when = f"never above {LEVEL}" if t20 is None else f"above {LEVEL} at {t20:.1f} s"
+        ax.plot(result.times, p, STYLES[name], color=COLOURS[name], ms=3, label=f"{LABELS[name]}, {when}")
+        if t20 is not None:
+            ax.plot(t20, p[np.searchsorted(result.times, t20)], "*", ms=13, color=COLOURS[name], mec="k", zorder=3)
+    ax.axhline(100 * THRESHOLD, color="k", lw=0.8, ls=":", label=f"{LEVEL} threshold")
+    ax.axvline(result.crash_time, color="tab:red", lw=1.0, ls="--", label=f"crash at {result.crash_time:.2f} s")
     ax.set_xlabel("assessment time t (s)")
-    ax.set_ylabel("collision probability")
-    ax.set_ylim(-0.02, 1.02)
+    ax.set_ylabel("collision probability P_col (%)")
+    ax.set_ylim(-2, 102)
+    ax.set_title(f"P_col per assessment time (star: first time above {LEVEL})", fontsize=9)
     ax.legend(fontsize=8, loc="upper left")
 
 
-def event_figure(path: str, event, result, grid, t_frs: float = 2.4, step: int = 5) -> None:
-    """Write the two FRS panels and the P_col panel of ``result`` to the PNG ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def event_figure(path: str, event, result, grid, t_frs: float = 2.4, step: int = 5):
+    """Write the road maps of every kept FRS and the P_col panel of ``result`` to the PNG ``path``;
+    ``t_frs`` (s) picks the nearest assessment time, ``step`` (1..K) the FRS step. Returns the figure."""
+    from matplotlib.figure import Figure
 
     index = int(np.argmin(np.abs(result.times - t_frs)))
     approaches = list(result.p_col)
-    frs_names = [n for n in approaches if n in result.frs and n != "predicted"] + ["predicted"]
-    vmax = max(float(result.frs[n][index, step].max()) for n in frs_names)
-    fig, axes = plt.subplots(len(frs_names) + 1, 1, figsize=(9, 3.2 * (len(frs_names) + 1)))
+    frs_names = sorted((n for n in approaches if n in result.frs), key=lambda n: n == "predicted")
+    vmax = 100 * max([MIN_SHOWN] + [float(result.frs[n][index, step].max()) for n in frs_names])
+    x_window = road_window(event, result, grid, frs_names, index, step)
+    y_span = event.bounds[-1] - event.bounds[0] + 1.0
+    # in: a road map at equal scale plus its title and x label, then the P_col panel
+    heights = [MAP_WIDTH * y_span / (x_window[1] - x_window[0]) + 1.0] * len(frs_names) + [3.4]
+    fig = Figure(figsize=(MAP_WIDTH + 1.8, sum(heights) + 0.5), layout="constrained")
+    axes = fig.subplots(len(heights), 1, height_ratios=heights)
     for ax, name in zip(axes, frs_names):
-        mesh = draw_frs(ax, event, result, grid, name, index, step, vmax)
-        fig.colorbar(mesh, ax=ax, label="probability", pad=0.01)
-    axes[0].legend(fontsize=7, loc="upper center", ncol=2)
+        mesh = draw_frs(ax, event, result, grid, name, index, step, vmax, x_window)
+    fig.colorbar(mesh, ax=axes[:-1], label="cell probability (%)", pad=0.01)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", ncol=4, fontsize=8)
     draw_collision(axes[-1], result, approaches)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    fig.savefig(path, dpi=DPI)
+    return fig
 
 
-def sweep_figure(path: str, rows: list, title: str, x_key: str, group_key: str) -> None:
-    """Time-to-20% before the crash per event: ``rows`` are the sweep's JSON events."""
-    import matplotlib
+def sweep_figure(path: str, rows: list, title: str, x_key: str, group_key: str):
+    """Write the warning time before the crash per event and approach to the PNG ``path``; ``rows``
+    are the sweep's JSON events, ``x_key`` and ``group_key`` two of their parameters (``SWEEP_KEYS``).
+    Returns the figure."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for n, g in enumerate(sorted({r[group_key] for r in rows})):
+    names = [key[len("t20_"):] for key in rows[0] if key.startswith("t20_")]
+    fig = Figure(figsize=(8, 5), layout="constrained")
+    ax = fig.subplots()
+    group_unit = SWEEP_KEYS[group_key][1]
+    groups = sorted({r[group_key] for r in rows})
+    for n, g in enumerate(groups):
         sel = [r for r in rows if r[group_key] == g]
         x = [r[x_key] for r in sel]
-        for key, marker, name in (("t20_predicted", "o-", "predicted"), ("t20_markov", "s--", "Markov")):
-            warn = [r["crash_time"] - r[key] if r[key] is not None else np.nan for r in sel]
-            ax.plot(x, warn, marker, color=f"C{n}", ms=4, label=f"{name}, {group_key} {g:g}")
-    ax.set_xlabel(x_key)
+        for name in names:
+            warn = [np.nan if r[f"t20_{name}"] is None else r["crash_time"] - r[f"t20_{name}"] for r in sel]
+            ax.plot(x, warn, STYLES[name], color=f"C{n}", ms=4, label=f"{LABELS[name]}, {group_key} {g:g} {group_unit}")
+    what, unit = SWEEP_KEYS[x_key]
+    ax.set_xlabel(f"{what} {x_key} ({unit})")
     ax.set_ylabel("warning time before the crash (s)")
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.18))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    ax.set_title(f"{title}: warning time, crash time minus the first time P_col > {LEVEL}", fontsize=10)
+    fig.legend(loc="outside lower center", ncol=len(groups), fontsize=7)   # a column per group
+    fig.savefig(path, dpi=DPI)
+    return fig

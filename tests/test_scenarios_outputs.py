@@ -1,4 +1,4 @@
-"""JSON records, the Rerun recording read back with Rerun's own API, the CLI's input errors."""
+"""JSON records and the CLI's input errors of the event commands; the playback frames."""
 import json
 
 import numpy as np
@@ -42,33 +42,6 @@ def test_event_json_has_series(pairs):
     row = json.loads(json.dumps(sweep.event_record(event, result, series=True)))
     assert len(row["times"]) == len(row["p_col"]["predicted"]) == 24
     assert np.allclose(row["p_col"]["markov"], result.p_col["markov"], atol=1e-6)
-
-
-def test_rerun_recording_reads_back(pairs, tmp_path):
-    import rerun as rr
-
-    from scenarios.rerun_log import write_recording
-
-    path = tmp_path / "run.rrd"
-    write_recording(str(path), pairs)
-    entities, times, depth_ranges = set(), {}, set()
-    for chunk in rr.chunk.RrdReader(str(path)).stream().to_chunks():
-        entities.add(chunk.entity_path)
-        batch = chunk.to_record_batch()
-        if "t" in batch.schema.names:
-            times.setdefault(chunk.entity_path, set()).update(batch.column("t").to_pylist())
-        if "DepthImage:depth_range" in batch.schema.names:
-            depth_ranges.update(tuple(r) for row in batch.column("DepthImage:depth_range").to_pylist() for r in row or [])
-    for event, result in pairs:
-        root = f"/{event.name}"
-        expect = {f"{root}/world/ego", f"{root}/world/other", f"{root}/world/lanes", f"{root}/p_col/threshold"}
-        expect |= {f"{root}/p_col/{a}" for a in result.p_col}
-        expect |= {f"{root}/frs/{a}/step_{k}" for a in result.p_col for k in range(1, 6)}
-        assert expect <= entities
-        stamps = sorted(t.total_seconds() if hasattr(t, "total_seconds") else t * 1e-9
-                        for t in times[f"{root}/p_col/predicted"])
-        assert np.allclose(stamps, result.times)
-    assert len(depth_ranges) == 1       # one colour range for the whole recording
 
 
 @pytest.mark.parametrize("argv", [["cutin", "--plot", "x.jpg"], ["cutin", "--v-diff", "-1"],
