@@ -237,3 +237,27 @@ def test_empty_sizes_are_refused_at_construction(key):
     engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
     with pytest.raises(InputError, match=key):
         RealtimeFRS(engine, **{"steps": 2, key: 0})
+
+
+@pytest.mark.parametrize("collision", ["product", "first_hit"])
+def test_boxes_per_vehicle_and_marginals(device, form, collision):
+    """A batch whose vehicles have boxes of their own (a car and a truck) scores each with its own
+    box, and `marginals` gives the engine's position marginals of the same call."""
+    grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
+    engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
+    rng = np.random.default_rng(14)
+    models = [random_cases.random_model(rng, 3, 3) for _ in range(2)]
+    states = [[0.4, 0.1, 24.4, 0.2], [1.0, -0.3, 26.0, -0.1]]
+    plans = [np.stack([8.0 + 9.0 * np.arange(1, 4) + rng.uniform(-2, 2, 3), rng.uniform(-1, 1, 3)], axis=1)
+             for _ in range(2)]
+    boxes = [Vehicle(4.5, 1.9), Vehicle(15.0, 2.5)]
+    realtime = RealtimeFRS(engine, steps=3, batch=2, collision=collision, **form)
+    got = realtime.assess(models, states, plans, vehicles=boxes)
+    frs = realtime.marginals()
+    for b in range(2):
+        expected = propagate(models[b], Initial(state=states[b]), plans[b], engine=engine, vehicle=boxes[b],
+                             collision=collision)
+        np.testing.assert_allclose(got[b], expected.collision_step, atol=2e-6)
+        np.testing.assert_allclose(frs[b], expected.position, atol=2e-6)
+    as_car = propagate(models[1], Initial(state=states[1]), plans[1], engine=engine, collision=collision)
+    assert np.abs(got[1] - as_car.collision_step).max() > 1e-3  # the truck's own box changes the answer

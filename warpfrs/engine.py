@@ -86,7 +86,7 @@ class Engine:
         centres `plans` ((K, 2), or (B, K, 2) for a batch, grid frame, m) with the two boxes
         (default 4 m x 2 m); `plans` None: the product mode, nothing absorbed."""
         wp, A = self.wp, lattice.Absorb()
-        A.half = wp.vec2(*half_extents(vehicle or Vehicle(), ego or Vehicle()))
+        A.half = wp.array([half_extents(vehicle or Vehicle(), ego or Vehicle())], dtype=wp.vec2, device=self.device)
         if plans is None:
             A.on, A.ego = 0, self._no_plan
         else:
@@ -203,19 +203,19 @@ class Engine:
                   inputs=[p, g.vx.n * g.vy.n, marginal], device=self.device)
         return marginal
 
-    def collision(self, marginal, vehicle: Vehicle, ego: Vehicle, ego_positions: np.ndarray) -> np.ndarray:
-        """P_k for k = 1..K (float64, (K,)): mass on cells whose centre overlaps the ego at step k.
-
-        ego_positions: (K, 2) planned ego centres in the grid frame (m).
-        """
+    def collision(self, marginal, vehicle: Vehicle, ego: Vehicle, plans: np.ndarray) -> np.ndarray:
+        """P_k for k = 1..K (float64): mass on cells whose centre overlaps the ego at step k, for
+        one plan (K, 2) -> (K,) or G plans (G, K, 2) -> (G, K) of planned ego centres in the grid
+        frame (m), all scored on the one FRS `marginal`."""
         wp = self.wp
-        steps = marginal.shape[0] - 1
-        assert ego_positions.shape == (steps, 2), "one ego position per step"
-        p_step = wp.zeros(steps, dtype=wp.float32, device=self.device)
-        wp.launch(collision_kernels.collision_sum, dim=steps, device=self.device, inputs=[
-            self.lattice, marginal, wp.array(ego_positions.astype(np.float32), dtype=wp.vec2, device=self.device),
-            *half_extents(vehicle, ego), p_step])
-        return p_step.numpy().astype(np.float64)
+        plans = np.asarray(plans, dtype=np.float32)
+        many = plans.reshape((-1,) + plans.shape[-2:])
+        assert many.shape[1:] == (marginal.shape[0] - 1, 2), "one ego position per step"
+        p_step = wp.zeros(many.shape[:2], dtype=wp.float32, device=self.device)
+        wp.launch(collision_kernels.collision_sum, dim=p_step.shape, device=self.device, inputs=[
+            self.lattice, marginal, wp.array(many, dtype=wp.vec2, device=self.device),
+            wp.vec2(*half_extents(vehicle, ego)), p_step])
+        return p_step.numpy().astype(np.float64).reshape(plans.shape[:-1])
 
 
 def box_args(wp, box: tuple) -> tuple:

@@ -95,8 +95,6 @@ class RealtimeFRS:
         self.scatter_moves = min(scatter_moves, steps) if self.kernel == "factored" else 0
         self.use_boxes = self.kernel == "factored" or (not on_cpu if boxes is None else boxes)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
-        vehicle, ego = self.vehicle, self.ego_size
-        self.half_length, self.half_width = half_extents(vehicle, ego)
         wp, dev = engine.wp, engine.device
         self.wp = wp
         B, K, n, n_u = batch, steps, engine.grid.size, engine.inputs.size
@@ -108,7 +106,7 @@ class RealtimeFRS:
         self._in = _Packed(wp, dev, {
             "weights": (wp.float64, (B * K, modes)), "mean": (wp.float64, (B * K, modes, 2)),
             "std": (wp.float64, (B * K, modes, 2)), "rho": (wp.float64, (B * K, modes)),
-            "cell_mass": (wp.float32, (B * MAX_CELLS,)), "ego": (wp.vec2, (B, K)),
+            "cell_mass": (wp.float32, (B * MAX_CELLS,)), "ego": (wp.vec2, (B, K)), "half": (wp.vec2, (B,)),
             "cell_index": (wp.int32, (B * MAX_CELLS,)), "foreseen": (wp.int32, (B * K,)),
             "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)), "offsets": (wp.int32, (K + 1, B + 1)),
             "x_start": (wp.int32, (K + 1, B, engine.grid.vx.n)), "y_start": (wp.int32, (K + 1, B, engine.grid.vy.n)),
@@ -125,9 +123,11 @@ class RealtimeFRS:
         self._summary_host = wp.zeros((B, 3 * K), dtype=wp.float64, device="cpu", pinned=dev != "cpu")
         self._summary = self._summary_host.numpy()
         self._summary_out = wp.array(ptr=self._summary_host.ptr, shape=(B * 3 * K,), dtype=wp.float64, device=dev)
-        self._absorb = engine.absorber(None, vehicle, ego)
+        self._absorb = engine.absorber()
+        self._absorb.half = self._in.views["half"]
         if self.collision == "first_hit":  # against the staged plans
             self._absorb.on, self._absorb.ego = 1, self._in.views["ego"]
+        self._last = (0, None, {})  # the last call's count, states and exactly recomputed vehicles
         self._p_flat = self.p.reshape((B * (K + 1) * n,))
         if self.kernel != "scatter":  # the factored step: its kernels, tables and shares q(u) / Z(v)
             self._kernels, self._bits = self._specialised()
@@ -150,8 +150,9 @@ class RealtimeFRS:
         ego's planned centres `ego_positions` (K, 2) in the grid frame."""
         return self.assess([model], [state], [ego_positions])[0]
 
-    def assess(self, models: list, states: list, ego_positions) -> np.ndarray:
-        """P_k (len(models), K) float64 for up to `batch` vehicles, each in its own grid frame.
+    def assess(self, models: list, states: list, ego_positions, vehicles: list = None) -> np.ndarray:
+        """P_k (len(models), K) float64 for up to `batch` vehicles, each in its own grid frame;
+        vehicles: each one's box (default: the constructor's `vehicle`), scored against the ego's.
 
         The host side is vectorised over the vehicles and runs once per call, before the launches."""
         e, K, B = self.engine, self.steps, self.batch
@@ -165,6 +166,9 @@ class RealtimeFRS:
                 raise InputError(f"models[{b}]: expected a PredictedModel of {K} steps x {self.modes} maneuvers")
         states = numbers(states, "states", (count, 4))
         plans = np.stack([check_plan(plan, K) for plan in ego_positions])     # (count, K, 2)
+        vehicles = vehicles or [self.vehicle] * count
+        if len(vehicles) != count or not all(isinstance(v, Vehicle) for v in vehicles):
+            raise InputError(f"vehicles: expected {count} Vehicle boxes")
         host, rows, cells = self._in.host, count * K, count * MAX_CELLS
         for name in ("weights", "mean", "std", "rho"):
             host[name][:rows] = np.concatenate([getattr(m, name) for m in models])      # (count K, M, ...)
@@ -173,6 +177,7 @@ class RealtimeFRS:
         host["cell_index"][:cells] = np.where(weight > 0, flat, -1).ravel()
         host["cell_mass"][:cells] = weight.ravel()
         host["ego"][:count] = plans
+        host["half"][:count] = [half_extents(v, self.ego_size) for v in vehicles]
         if count < B:  # unused slots: no initial cells, nothing to place
             host["cell_index"][cells:] = -1
         live = weight[..., None] > 0
@@ -190,9 +195,27 @@ class RealtimeFRS:
         summary = self._summary[:count]
         p_step = summary[:, :K].copy()
         unforeseen = ~plan[-1] & ((summary[:, K:2 * K] > 0) | (summary[:, 2 * K:] > 0))
-        for b in np.flatnonzero(unforeseen.any(axis=1)):
-            p_step[b] = self._exact(b, states[b], plans[b])
+        exact = {int(b): self._exact(b, states[b], plans[b], vehicles[b])
+                 for b in np.flatnonzero(unforeseen.any(axis=1))}
+        for b, (pk, _) in exact.items():
+            p_step[b] = pk
+        self._last = (count, states, exact)
         return p_step
+
+    def marginals(self) -> np.ndarray:
+        """The last call's FRS summed over velocities, (count, K + 1, nx, ny) float64: steps
+        0..K of each vehicle in its grid frame (in the first-hit mode, what was not absorbed).
+        Read over the call's regions only (one launch); on demand, not part of the call."""
+        e, wp = self.engine, self.wp
+        count, _, exact = self._last
+        g = e.grid
+        marginal = wp.zeros((self.batch, self.steps + 1, g.x.n * g.y.n), dtype=wp.float32, device=e.device)
+        wp.launch(reductions.region_marginal, dim=(self.batch, self.steps + 1, g.vx.n * g.vy.n), device=e.device,
+                  inputs=[e.lattice, self.p, self._all_regions(), marginal])
+        out = marginal.numpy()[:count].astype(np.float64).reshape(count, self.steps + 1, g.x.n, g.y.n)
+        for b, (_, frs) in exact.items():
+            out[b] = frs
+        return out
 
     def _stage_regions(self, lo, n, x_start, y_start, foreseen) -> np.ndarray:
         """Write the regions of steps 0..K, the factored kernel's mid regions and the prefix
@@ -231,17 +254,20 @@ class RealtimeFRS:
         """States in each staged vehicle's launch region at steps 0..K, (batch, K + 1)."""
         return np.prod(self._in.host["box_n"], axis=2).T
 
-    def _exact(self, b: int, state, plan) -> np.ndarray:
-        """Vehicle b's P_k recomputed with the engine's exact (box-probability-aware) boxes."""
-        e, K = self.engine, self.steps
+    def _exact(self, b: int, state, plan, vehicle: Vehicle) -> tuple:
+        """Vehicle b's P_k (K,) and position marginals (K + 1, nx, ny) recomputed with the
+        engine's exact (box-probability-aware) boxes."""
+        e, K, g = self.engine, self.steps, self.engine.grid
         b = int(b)
         p0 = Initial(state=tuple(state)).distribution(e.grid, e.mapping)
         first_hit = self.collision == "first_hit"
-        absorb = e.absorber(plan if first_hit else None, self.vehicle, self.ego_size)
+        absorb = e.absorber(plan if first_hit else None, vehicle, self.ego_size)
         p, _, _, hit = e.run(self.q[b * K:(b + 1) * K], p0, "scatter", absorb)
+        marginal = e.position_marginal(p)
+        frs = marginal.numpy().astype(np.float64).reshape(K + 1, g.x.n, g.y.n)
         if first_hit:
-            return np.diff(hit)
-        return e.collision(e.position_marginal(p), self.vehicle, self.ego_size, np.asarray(plan, dtype=float))
+            return np.diff(hit), frs
+        return e.collision(marginal, vehicle, self.ego_size, plan), frs
 
     def replay(self) -> None:
         """Run the batch on the staged inputs (its first kernel copies them to the device; its last
@@ -349,8 +375,7 @@ class RealtimeFRS:
             self._unforeseen()
         if self.collision == "product":  # (first_hit absorbed P_k as the steps were written)
             wp.launch(collision_kernels.collision_direct, dim=(B, K, e.grid.vx.n * e.grid.vy.n), device=dev,
-                      inputs=[L, self.p, v["ego"], self._all_regions(), self.half_length, self.half_width,
-                              self.summary])
+                      inputs=[L, self.p, v["ego"], self._all_regions(), v["half"], self.summary])
         if scatters:
             wp.launch(reductions.summarise, dim=self.stuck.shape, inputs=[self.stuck, self.hit, self.summary],
                       device=dev)

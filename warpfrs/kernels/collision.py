@@ -28,31 +28,30 @@ def overlap_span(L: Lattice, axis: int, e: float, half: float, first: int, count
 
 
 @wp.kernel
-def collision_sum(L: Lattice, marginal: wp.array2d(dtype=float), ego: wp.array(dtype=wp.vec2),
-                  half_length: float, half_width: float, p_step: wp.array(dtype=float)):
-    """p_step[k] = mass of step k + 1 on position cells overlapping the ego's box at step k + 1.
-
-    half_length / half_width: (Ls + Le) / 2 and (Ws + We) / 2 in metres.
-    """
-    k = wp.tid()
-    e = ego[k]
-    x_lo, x_hi = overlap_span(L, 0, e[0], half_length, 0, L.n[0])
-    y_lo, y_hi = overlap_span(L, 1, e[1], half_width, 0, L.n[1])
+def collision_sum(L: Lattice, marginal: wp.array2d(dtype=float), ego: wp.array2d(dtype=wp.vec2), half: wp.vec2,
+                  p_step: wp.array2d(dtype=float)):
+    """p_step[g, k] = mass of step k + 1 on position cells overlapping the box of plan g at step
+    k + 1: one FRS (marginal (K + 1, nx ny)) scored against G ego plans (ego (G, K), grid frame,
+    m); half = ((Ls + Le) / 2, (Ws + We) / 2) in m. One thread per (plan, step)."""
+    g, k = wp.tid()
+    e = ego[g, k]
+    x_lo, x_hi = overlap_span(L, 0, e[0], half[0], 0, L.n[0])
+    y_lo, y_hi = overlap_span(L, 1, e[1], half[1], 0, L.n[1])
     total = float(0.0)
     for ix in range(x_lo, x_hi):
         for iy in range(y_lo, y_hi):
             total += marginal[k + 1, ix * L.n[1] + iy]
-    p_step[k] = total
+    p_step[g, k] = total
 
 
 @wp.kernel
 def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dtype=wp.vec2), region: Sources,
-                     half_length: float, half_width: float, summary: wp.array2d(dtype=wp.float64)):
+                     half: wp.array(dtype=wp.vec2), summary: wp.array2d(dtype=wp.float64)):
     """summary[b, k] += mass of vehicle b's step k + 1 in velocity cell v on the position cells
-    overlapping the ego; one thread per (vehicle, step, velocity cell), no position marginal
-    needed (the real-time path). Only the step's region is read (region: every step's regions,
-    row k * B + b, with x_start / y_start rows alike): the rest of p may hold an earlier call's
-    values."""
+    overlapping the ego (half[b]: the summed half extents, m); one thread per (vehicle, step,
+    velocity cell), no position marginal needed (the real-time path). Only the step's region is
+    read (region: every step's regions, row k * B + b, with x_start / y_start rows alike): the
+    rest of p may hold an earlier call's values."""
     b, k, v = wp.tid()
     r = (k + 1) * p.shape[0] + b
     ivx, ivy, x0, y0, held = velocity_rows(L, region, r, v)
@@ -60,9 +59,10 @@ def collision_direct(L: Lattice, p: wp.array3d(dtype=float), ego: wp.array2d(dty
         return
     n = region.n[r]
     e = ego[b, k]
+    h = half[b]
     n_vel = L.n[2] * L.n[3]
-    x_lo, x_hi = overlap_span(L, 0, e[0], half_length, x0, wp.min(n[0], L.n[0] - x0))
-    y_lo, y_hi = overlap_span(L, 1, e[1], half_width, y0, wp.min(n[1], L.n[1] - y0))
+    x_lo, x_hi = overlap_span(L, 0, e[0], h[0], x0, wp.min(n[0], L.n[0] - x0))
+    y_lo, y_hi = overlap_span(L, 1, e[1], h[1], y0, wp.min(n[1], L.n[1] - y0))
     total = float(0.0)
     for ix in range(x_lo, x_hi):
         for iy in range(y_lo, y_hi):

@@ -304,7 +304,7 @@ class Absorb:
 
     on: int
     ego: wp.array2d(dtype=wp.vec2)  # (B, K): the ego's centre at steps 1..K, each vehicle's grid frame (m)
-    half: wp.vec2                   # (Ls + Le) / 2, (Ws + We) / 2 (m)
+    half: wp.array(dtype=wp.vec2)   # (B,): (Ls + Le) / 2, (Ws + We) / 2 of each vehicle and the ego (m)
 
 
 @wp.func
@@ -313,7 +313,8 @@ def absorbs(L: Lattice, A: Absorb, b: int, step: int, jx: int, jy: int) -> bool:
     if A.on == 0:
         return False
     e = A.ego[b, step - 1]
-    return overlaps(L, 0, jx, e[0], A.half[0]) and overlaps(L, 1, jy, e[1], A.half[1])
+    h = A.half[b]
+    return overlaps(L, 0, jx, e[0], h[0]) and overlaps(L, 1, jy, e[1], h[1])
 
 
 @wp.func
