@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from warpfrs import support
-from warpfrs.constraints import Constraints
 from warpfrs.collision import Vehicle
+from warpfrs.constraints import Constraints
 from warpfrs.device import init_warp, resolve_device
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.grid import Grid, Inputs

@@ -97,8 +97,7 @@ def main() -> None:
     rows = []
     for count in args.vehicles:
         states = fleet_states(engine.grid, count)
-        for kernel, run in [(kernel, run) for kernel in kernels(device)
-                            for run in (args.runs if kernel == "factored" else [None])]:
+        for kernel, run in [(k, r) for k in kernels(device) for r in (args.runs if k == "factored" else [None])]:
             realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel, **({"run": run} if run else {}))
             kernel = kernel if run is None else f"{kernel}/{run}"
             call = lambda: realtime.assess([model] * count, states, [ego] * count)  # noqa: E731

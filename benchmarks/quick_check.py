@@ -20,8 +20,15 @@ from warpfrs.grid import Grid, Inputs
 from warpfrs.realtime import RealtimeFRS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
-from benchmarks.bench import (bench_model, ego_plan, first_launch, fleet_states, time_torch_peer,  # noqa: E402
-                              timed, transition_triplets)
+from benchmarks.bench import (  # noqa: E402
+    bench_model,
+    ego_plan,
+    first_launch,
+    fleet_states,
+    time_torch_peer,
+    timed,
+    transition_triplets,
+)
 
 
 def main() -> None:

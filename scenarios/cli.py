@@ -3,7 +3,7 @@
 `register` adds one command's parser; handlers import the predictor, highway-env and friends
 lazily.
 """
-from warpfrs.cli import add_device, command_parser, flags_for
+from warpfrs.cli import add_collision, add_device, command_parser, flags_for
 
 
 def register(sub, command: str, help: str):
@@ -65,6 +65,7 @@ OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", 
 
 def _common_args(p, outputs=tuple(OUTPUTS)) -> None:
     add_device(p)
+    add_collision(p)
     for flag in outputs:
         p.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
     p.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
@@ -88,15 +89,18 @@ def _check_outputs(args) -> None:
 
 
 def _loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False):
-    """The risk loop of a command: device, engine and predictor picked once."""
+    """The risk loop of a command: device, engine and predictor picked once; markov_inits: the
+    Markov baselines' starts ("zero", "measured")."""
     from predictor.api import DEFAULT_A, DEFAULT_LC, Predictor
+    from scenarios.approaches import MARKOV_STARTS
     from scenarios.risk_loop import RiskLoop, make_engine
     from warpfrs.device import resolve_device
 
     device = resolve_device(args.device)
     predictor = Predictor.load(args.lc_lstm or DEFAULT_LC, args.a_lstm or DEFAULT_A)
-    return RiskLoop(make_engine(device, grid), predictor, markov_inits, keep_frs=keep_frs, stop_above=stop_above,
-                    progress=progress)
+    approaches = ["predicted"] + [name for name, start in MARKOV_STARTS.items() if start in markov_inits]
+    return RiskLoop(make_engine(device, grid), predictor, approaches, collision=args.collision, keep_frs=keep_frs,
+                    stop_above=stop_above, progress=progress)
 
 
 def _single_event(args, event, grid=None) -> int:

@@ -11,27 +11,20 @@ input cell ("zero", his default) or from the cell of the measured acceleration (
 
 One engine call per approach and time; the predictor runs once for all times of an event.
 """
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from predictor.constants import DT, HISTORY, HORIZON, STEP
 from predictor.data.features import build_features
-from warpfrs import Constraints, Engine, Grid, Initial, Inputs, MarkovModel, PredictedModel, propagate
-from warpfrs.collision import combine
-from warpfrs.realtime import RealtimeFRS
+from scenarios.approaches import Approaches
+from warpfrs import Constraints, Engine, Grid, Inputs
+from warpfrs.collision import Vehicle, combine
 
 EVERY = 0.2        # s between assessment times
 STEPS = HORIZON    # FRS steps of DT (2-s horizon)
 THRESHOLD = 0.2    # P_col alarm level
-MARKOV_INITS = ("zero", "measured")
 HISTORY_OFFSETS = STEP * (np.arange(HISTORY) - (HISTORY - 1))   # (11,) s, -2.0 .. 0
-
-
-def approach_name(markov_init: str) -> str:
-    """Result key of the Markov baseline started from ``markov_init``."""
-    return "markov" if markov_init == "zero" else f"markov_{markov_init}"
 
 
 def assessment_times(crash_time: float) -> np.ndarray:
@@ -100,70 +93,47 @@ class RiskLoop:
     Args:
         engine: reused for every call (one per device and grid).
         predictor: a ``predictor.api.Predictor``.
-        markov_inits: which Markov baselines to run ("zero", "measured").
-        keep_frs: keep the FRS position marginals (for figures and recordings); without it the
-            predicted model runs on the ``RealtimeFRS`` fast path.
+        approaches: which of ``scenarios.approaches.APPROACHES`` to run ("predicted" always runs).
+        collision: "product" or "first_hit".
+        keep_frs: keep the FRS position marginals (for figures and recordings).
         stop_above: skip an approach's later times once its P_col exceeded the threshold (sweeps
             need only the first crossing).
         progress: show a progress bar over an event's assessment times.
     """
 
-    def __init__(self, engine: Engine, predictor, markov_inits=("zero",), keep_frs: bool = False,
-                 stop_above: bool = False, progress: bool = False):
-        self.engine, self.predictor = engine, predictor
-        self.markov_inits, self.keep_frs, self.stop_above = tuple(markov_inits), keep_frs, stop_above
-        self.progress = progress
-        self.realtime = None if keep_frs else RealtimeFRS(engine, STEPS, modes=3)
+    def __init__(self, engine: Engine, predictor, approaches=("predicted", "markov"), collision: str = "product",
+                 keep_frs: bool = False, stop_above: bool = False, progress: bool = False):
+        self.engine, self.predictor, self.collision = engine, predictor, collision
+        self.names = ("predicted",) + tuple(n for n in approaches if n != "predicted")
+        self.keep_frs, self.stop_above, self.progress = keep_frs, stop_above, progress
+        self.approaches = Approaches(engine, self.names, collision, batch=1, steps=STEPS)
 
     def run(self, event) -> LoopResult:
+        from tqdm import tqdm
+
         crash = event.crash_time()
         times = assessment_times(crash)
         prediction = self.predictor.predict(features(event, times))
-        names = ["predicted"] + [approach_name(m) for m in self.markov_inits]
+        names = self.names
         result = LoopResult(times, crash, {n: np.full(len(times), np.nan) for n in names},
                             {n: np.full((len(times), STEPS), np.nan) for n in names}, prediction.probs,
                             event.other(times).position)
         if self.keep_frs:
             g = self.engine.grid
             result.frs = {n: np.zeros((len(times), STEPS + 1, g.x.n, g.y.n), np.float32) for n in names}
-        result.seconds = dict.fromkeys(names, 0.0)
-        result.calls = dict.fromkeys(names, 0)
-        from tqdm import tqdm
-
+        box = Vehicle(event.length, event.width)
+        seconds, calls = dict(self.approaches.seconds), dict(self.approaches.calls)
         for i, t in enumerate(tqdm(times, desc=event.name, unit="assessment", disable=not self.progress)):
             now = event.other(t)
-            state = [0.0, 0.0, now.velocity[0, 0], now.velocity[0, 1]]
-            plan = ego_plan(event, t)
-            for name, model in self.models(prediction, i, now.acceleration[0]).items():
-                if self.stop_above and i and np.nanmax(result.p_col[name][:i]) > THRESHOLD:
-                    continue
-                start = time.perf_counter()
-                p_step, position = self.assess(model, state, plan)
-                result.seconds[name] += time.perf_counter() - start
-                result.calls[name] += 1
-                result.p_step[name][i] = p_step
-                result.p_col[name][i] = combine(p_step)
+            state = [[0.0, 0.0, now.velocity[0, 0], now.velocity[0, 1]]]
+            due = [n for n in names if not (self.stop_above and i and np.nanmax(result.p_col[n][:i]) > THRESHOLD)]
+            scored = self.approaches.assess(prediction, [i], state, now.acceleration, ego_plan(event, t)[None, None],
+                                            [box], names=due, keep_frs=self.keep_frs)
+            for name, (p_step, frs) in scored.items():
+                result.p_step[name][i] = p_step[0, 0]
+                result.p_col[name][i] = combine(p_step[0, 0], self.collision)
                 if self.keep_frs:
-                    result.frs[name][i] = position
+                    result.frs[name][i] = frs[0]
+        result.seconds = {n: self.approaches.seconds[n] - seconds[n] for n in names}
+        result.calls = {n: self.approaches.calls[n] - calls[n] for n in names}
         return result
-
-    def models(self, prediction, i: int, accel) -> dict:
-        """Approach name -> input model for vehicle ``i`` of ``prediction``; ``accel`` (2,) m/s^2 is
-        its measured acceleration (the "measured" Markov start)."""
-        out = {"predicted": PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i],
-                                           prediction.rho[i])}
-        for init in self.markov_inits:
-            start = tuple(np.asarray(accel, dtype=float)) if init == "measured" else (0.0, 0.0)
-            out[approach_name(init)] = MarkovModel(accel=start)
-        return out
-
-    def assess(self, model, state, plan) -> tuple:
-        """One engine call -> (P_k (K,), position marginals (K+1, nx, ny), None on the fast path).
-
-        Args:
-            state: (x, y, vx, vy) at t in the grid frame (m, m/s); plan: (K, 2) ego centres, m.
-        """
-        if isinstance(model, PredictedModel) and self.realtime is not None:
-            return self.realtime(model, state, plan), None
-        frs = propagate(model, Initial(state=state), plan, steps=STEPS, engine=self.engine)
-        return frs.collision_step, frs.position

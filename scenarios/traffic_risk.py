@@ -62,8 +62,7 @@ def run_pairs(loop, scenes, pairs) -> dict:
     unique, index = np.unique(rows, axis=0, return_inverse=True)
     prediction = loop.predictor.predict(sample_arrays(scenes, unique, progress=False))
     grid = loop.engine.grid
-    names = list(loop.models(prediction, 0, (0.0, 0.0)))
-    p_col = {n: [] for n in names}
+    p_col = {n: [] for n in loop.names}
     is_conflict, skipped = [], 0
     for (row, ego), i in tqdm(list(zip(pairs, index.ravel())), desc="pairs", unit="pair"):
         scene = scenes[row[0]]
@@ -75,9 +74,9 @@ def run_pairs(loop, scenes, pairs) -> dict:
         d = frames_per_step(scene.recording)
         future = track.frame[row[2]] + round(DT / STEP) * d * np.arange(1, STEPS + 1)
         plan = scene.positions(np.array([ego]), future)[0] - track.position[row[2]]
-        for name, model in loop.models(prediction, i, a).items():
-            p_step, _ = loop.assess(model, [0.0, 0.0, v[0], v[1]], plan)
-            p_col[name].append(combine(p_step))
+        scored = loop.approaches.assess(prediction, [i], [[0.0, 0.0, v[0], v[1]]], [a], plan[None, None], [Vehicle()])
+        for name, (p_step, _) in scored.items():
+            p_col[name].append(combine(p_step[0, 0], loop.collision))
         is_conflict.append(conflict(scene, row, ego))
     is_conflict = np.array(is_conflict, dtype=bool)
     out = {"pairs": int(len(is_conflict)), "conflicts": int(is_conflict.sum()), "skipped_off_grid": skipped,

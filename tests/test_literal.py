@@ -1,8 +1,8 @@
 """The paper-literal benchmark peer (box integral in every transfer thread) gives the engine's step."""
 import numpy as np
 import pytest
-
 import random_cases
+
 from benchmarks.bench import step_only
 from warpfrs.engine import Engine
 

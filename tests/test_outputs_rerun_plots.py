@@ -18,8 +18,8 @@ GRID = Grid(Axis(-2.0, 70.0, 4.0, "grid.x"), Axis(-4.0, 5.0, 1.0, "grid.y"),
 
 @pytest.fixture(scope="module")
 def pairs():
-    loop = risk_loop.RiskLoop(risk_loop.make_engine("cpu", GRID), RecordingPredictor(), ("zero", "measured"),
-                              keep_frs=True)
+    loop = risk_loop.RiskLoop(risk_loop.make_engine("cpu", GRID), RecordingPredictor(),
+                              ("predicted", "markov", "markov_measured"), keep_frs=True)
     return [(e, loop.run(e)) for e in (CutIn(v_ego=31.0, v_diff=3.0), CutIn(v_ego=30.0, v_diff=4.0))]
 
 

@@ -41,7 +41,7 @@ def test_features_come_from_the_one_builder():
 
 def test_loop_on_a_tiny_grid(engine):
     stub = RecordingPredictor()
-    loop = risk_loop.RiskLoop(engine, stub, markov_inits=("zero", "measured"), keep_frs=True)
+    loop = risk_loop.RiskLoop(engine, stub, approaches=("predicted", "markov", "markov_measured"), keep_frs=True)
     r = loop.run(CutIn())
     assert len(stub.seen) == 1 and len(stub.seen[0]["hist"]) == len(r.times) == 24
     assert set(r.p_col) == {"predicted", "markov", "markov_measured"}
@@ -54,12 +54,13 @@ def test_loop_on_a_tiny_grid(engine):
         assert np.all(r.frs[name][:, 1:].sum(axis=(2, 3)) <= 1 + 1e-5)
     assert np.allclose(r.origin, CutIn().other(r.times).position)
     # the fast path without kept FRS gives the same P_col
-    fast = risk_loop.RiskLoop(engine, RecordingPredictor(), markov_inits=()).run(CutIn())
+    fast = risk_loop.RiskLoop(engine, RecordingPredictor(), approaches=("predicted",)).run(CutIn())
     assert np.allclose(fast.p_col["predicted"], r.p_col["predicted"], atol=1e-5)
 
 
 def test_stop_above_skips_times_after_the_crossing(engine):
-    r = risk_loop.RiskLoop(engine, RecordingPredictor(), markov_inits=("zero",), stop_above=True).run(CutIn())
+    loop = risk_loop.RiskLoop(engine, RecordingPredictor(), approaches=("predicted", "markov"), stop_above=True)
+    r = loop.run(CutIn())
     for name, p in r.p_col.items():
         first = np.flatnonzero(p > risk_loop.THRESHOLD)[0]
         assert np.all(np.isnan(p[first + 1:])) and np.all(np.isfinite(p[:first + 1]))

@@ -3,10 +3,10 @@ import json
 
 import numpy as np
 import pytest
+from fake_predictor import RecordingPredictor
 
 from scenarios import risk_loop, sweep
 from scenarios.cutin import CutIn
-from fake_predictor import RecordingPredictor
 from warpfrs import Axis, Grid
 from warpfrs.cli import main
 
@@ -15,8 +15,8 @@ from warpfrs.cli import main
 def pairs():
     tiny = Grid(Axis(-2.0, 30.0, 2.0, "grid.x"), Axis(-4.0, 4.0, 1.0, "grid.y"),
                 Axis(26.0, 30.0, 0.4, "grid.vx"), Axis(-1.4, 1.4, 0.2, "grid.vy"))
-    loop = risk_loop.RiskLoop(risk_loop.make_engine("cpu", tiny), RecordingPredictor(), ("zero", "measured"),
-                              keep_frs=True)
+    loop = risk_loop.RiskLoop(risk_loop.make_engine("cpu", tiny), RecordingPredictor(),
+                              ("predicted", "markov", "markov_measured"), keep_frs=True)
     events = [CutIn(v_ego=31.0, v_diff=3.0), CutIn(v_ego=30.0, v_diff=4.0)]
     return [(e, loop.run(e)) for e in events]
 

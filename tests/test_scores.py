@@ -7,8 +7,20 @@ import re
 import numpy as np
 import pytest
 
-from scenarios.scores import (FIXED_EDGES, THRESHOLDS, alarm_rates, auroc, bootstrap, brier, ece, equal_count_edges,
-                              format_summary, log_loss, reliability, summary)
+from scenarios.scores import (
+    FIXED_EDGES,
+    THRESHOLDS,
+    alarm_rates,
+    auroc,
+    bootstrap,
+    brier,
+    ece,
+    equal_count_edges,
+    format_summary,
+    log_loss,
+    reliability,
+    summary,
+)
 from warpfrs.errors import InputError
 
 # the classic example: negatives 0.1, 0.4; positives 0.35, 0.8

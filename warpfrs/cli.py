@@ -11,6 +11,7 @@ import importlib
 import sys
 
 from warpfrs import __version__
+from warpfrs.collision import MODES
 from warpfrs.errors import InputError
 
 # command -> (module whose `register(sub, command, help)` adds its parser, one-line help)
@@ -42,6 +43,13 @@ def flags_for(*names):
         if sep and key in names:
             raise InputError(f"--{key.replace('_', '-')}: {rest}") from None
         raise
+
+
+def add_collision(parser) -> None:
+    """The `--collision` option of every command that scores P_col."""
+    parser.add_argument("--collision", default="product", choices=MODES,
+                        help="product: the paper's 1 - prod(1 - P_k) (default); first_hit: overlapping mass "
+                             "absorbed step by step, the exact probability of a first overlap")
 
 
 def add_device(parser) -> None:

@@ -1,0 +1,137 @@
+"""The approaches that turn a vehicle's state and prediction into P_k against ego plans.
+
+- `predicted`: the predictor's mixture on the batched real-time path (`RealtimeFRS`);
+- `markov`: Althoff's baseline started on the zero-acceleration input cell (his default);
+- `markov_measured`: the same started on the measured acceleration's cell.
+
+A call scores B vehicles, vehicle b against G plans of its own. In the product mode one FRS per
+vehicle serves all its plans (the FRS's position marginals scored once per plan); in the
+first-hit mode the absorbed mass depends on the plan, so every (vehicle, plan) pair gets its own
+FRS, batched on the real-time path. Every FRS is in its vehicle's grid frame: anchored at its
+position at t, so `states` are (0, 0, vx, vy) and `plans` are relative to that position.
+"""
+import time
+
+import numpy as np
+
+from warpfrs import Initial, MarkovModel, PredictedModel, propagate
+from warpfrs.collision import Vehicle, check_mode
+from warpfrs.errors import InputError
+from warpfrs.realtime import RealtimeFRS
+
+APPROACHES = ("predicted", "markov", "markov_measured")
+MARKOV_STARTS = {"markov": "zero", "markov_measured": "measured"}  # approach -> its initial input
+
+
+def parse_approaches(text: str) -> tuple:
+    """`"predicted,markov"` -> ("predicted", "markov"); InputError for an unknown or empty list."""
+    names = tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
+    unknown = [n for n in names if n not in APPROACHES]
+    if not names or unknown:
+        raise InputError(f"approaches: expected a comma-separated list of {', '.join(APPROACHES)}, got {text!r}")
+    return names
+
+
+class Approaches:
+    """The approaches `names` on one engine, with time and call counts per approach.
+
+    Args:
+        engine: the `Engine` (grid, inputs, dt, mapping, device) every approach runs on.
+        names: which of `APPROACHES` to run.
+        collision: "product" or "first_hit".
+        batch: vehicles per real-time call (the predicted approach).
+        steps: K, FRS steps per assessment.
+        ego: the ego's box (default 4 m x 2 m).
+    """
+
+    def __init__(self, engine, names=("predicted", "markov"), collision: str = "product", batch: int = 64,
+                 steps: int = 5, ego: Vehicle = None):
+        self.engine, self.names, self.steps, self.ego = engine, tuple(names), steps, ego or Vehicle()
+        self.collision = check_mode(collision)
+        self.realtime = (RealtimeFRS(engine, steps, modes=3, batch=batch, collision=collision, ego=self.ego)
+                         if "predicted" in self.names else None)
+        self.seconds = dict.fromkeys(self.names, 0.0)
+        self.calls = dict.fromkeys(self.names, 0)
+
+    def assess(self, prediction, index, states, accels, plans, vehicles, names=None, keep_frs=False) -> dict:
+        """P_k of B vehicles against their plans, per approach.
+
+        Args:
+            prediction: a `predictor.api.Prediction`; vehicle b uses its row index[b].
+            index: (B,) rows of `prediction`.
+            states: (B, 4) initial states (0, 0, vx, vy) in each vehicle's grid frame.
+            accels: (B, 2) measured accelerations, m/s^2 (the measured Markov start).
+            plans: (B, G, K, 2) ego centres at steps 1..K in each vehicle's grid frame, m.
+            vehicles: B `Vehicle` boxes.
+            names: a subset of the approaches to run now (default all).
+            keep_frs: also return the position marginals (B, K+1, nx, ny) of each vehicle's FRS
+                (one plan per vehicle only in the first-hit mode, whose FRS depends on it).
+
+        Returns:
+            name -> (P_k (B, G, K) float64, marginals or None).
+        """
+        plans = np.asarray(plans, dtype=np.float64)
+        if plans.ndim != 4 or plans.shape[2:] != (self.steps, 2) or len(plans) != len(states):
+            raise InputError(f"plans: expected (vehicles, plans, {self.steps}, 2), got {list(plans.shape)}")
+        if keep_frs and self.collision == "first_hit" and plans.shape[1] != 1:
+            raise InputError("keep_frs: the first-hit FRS depends on the plan; give one plan per vehicle")
+        out = {}
+        for name in self.names if names is None else names:
+            start = time.perf_counter()
+            if name == "predicted":
+                out[name] = self._predicted(prediction, index, states, plans, vehicles, keep_frs)
+            else:
+                out[name] = self._markov(MARKOV_STARTS[name], states, accels, plans, vehicles, keep_frs)
+            self.seconds[name] += time.perf_counter() - start
+            self.calls[name] += len(states) * (plans.shape[1] if self.collision == "first_hit" else 1)
+        return out
+
+    def _predicted(self, prediction, index, states, plans, vehicles, keep_frs):
+        models = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i], prediction.rho[i])
+                  for i in index]
+        B, G = plans.shape[:2]
+        if self.collision == "first_hit":  # a FRS per (vehicle, plan)
+            pairs = [(b, g) for b in range(B) for g in range(G)]
+            p_step, frs = self._batched([models[b] for b, _ in pairs], [states[b] for b, _ in pairs],
+                                        [plans[b, g] for b, g in pairs], [vehicles[b] for b, _ in pairs], keep_frs)
+            return p_step.reshape(B, G, self.steps), frs
+        p_step, frs = self._batched(models, states, plans[:, 0], vehicles, keep_frs or G > 1)
+        if G == 1:
+            return p_step[:, None], frs if keep_frs else None
+        scored = np.stack([self.engine.collision(self._device(frs[b]), vehicles[b], self.ego, plans[b])
+                           for b in range(B)])
+        return scored, frs if keep_frs else None
+
+    def _batched(self, models, states, plans, vehicles, keep_frs):
+        """`RealtimeFRS.assess` over any number of vehicles, `batch` at a time."""
+        size = self.realtime.batch
+        p_step, frs = [], []
+        for s in range(0, len(models), size):
+            part = slice(s, s + size)
+            p_step.append(self.realtime.assess(models[part], states[part], plans[part], vehicles[part]))
+            if keep_frs:
+                frs.append(self.realtime.marginals())
+        return np.concatenate(p_step), np.concatenate(frs) if keep_frs else None
+
+    def _markov(self, start, states, accels, plans, vehicles, keep_frs):
+        B, G = plans.shape[:2]
+        runs = G if self.collision == "first_hit" else 1
+        p_step = np.zeros((B, G, self.steps))
+        frs = []
+        for b in range(B):
+            model = MarkovModel(accel=tuple(accels[b]) if start == "measured" else (0.0, 0.0))
+            for g in range(runs):
+                result = propagate(model, Initial(state=tuple(states[b])), plans[b, g], steps=self.steps,
+                                   engine=self.engine, vehicle=vehicles[b], ego=self.ego,
+                                   collision=self.collision)
+                p_step[b, g] = result.collision_step
+            if runs == 1 and G > 1:
+                p_step[b] = self.engine.collision(self._device(result.position), vehicles[b], self.ego, plans[b])
+            frs.append(result.position)
+        return p_step, np.stack(frs) if keep_frs else None
+
+    def _device(self, marginal: np.ndarray):
+        """A (K + 1, nx, ny) host marginal as the engine's (K + 1, nx ny) device array."""
+        wp = self.engine.wp
+        flat = np.ascontiguousarray(marginal.reshape(marginal.shape[0], -1), dtype=np.float32)
+        return wp.array(flat, dtype=wp.float32, device=self.engine.device)
