@@ -115,10 +115,10 @@ def _import_commonroad(args) -> int:
         tqdm.write(f"warpfrs data import-commonroad: {path}: {reason}", file=sys.stderr)
 
     done = import_files(args.paths, args.out, args.frame_rate, args.overwrite, report)
-    vehicles = sum(r.vehicles for _, _, r in done)
-    skipped = [sum(getattr(r, k) for _, _, r in done)
-               for k in ("no_trajectory", "too_short", "off_road")]
-    print(f"wrote {len(done)} of {len(args.paths)} recordings ({vehicles} vehicles; left out: "
-          f"{skipped[0]} obstacles without a trajectory, {skipped[1]} tracks too short, "
-          f"{skipped[2]} vehicles off the road) to {args.out}")
+    total = {k: sum(getattr(r, k) for _, _, r in done)
+             for k in ("vehicles", "no_trajectory", "too_short", "off_road")}
+    print(f"wrote {len(done)} of {len(args.paths)} files as recordings ({total['vehicles']} "
+          f"vehicles) to {args.out}; left out: {total['no_trajectory']} obstacles without a "
+          f"trajectory, {total['too_short']} tracks too short, {total['off_road']} vehicles off "
+          f"the road")
     return 0
