@@ -3,6 +3,8 @@
 `register` adds one command's parser; handlers import the predictor, highway-env and friends
 lazily.
 """
+import numpy as np
+
 from warpfrs.cli import add_collision, add_device, command_parser, flags_for
 
 
@@ -58,7 +60,28 @@ def _traffic_parser(t) -> None:
     t.set_defaults(func=_traffic)
 
 
-PARSERS = {"cutin": _cutin_parser, "sweep": _sweep_parser, "rearend": _rearend_parser, "traffic": _traffic_parser}
+def _calibrate_parser(c) -> None:
+    c.add_argument("folders", nargs="+", metavar="DIR", help="folders of highD-format recordings")
+    c.add_argument("--samples", type=int, default=300, help="vehicle-times drawn (default 300)")
+    c.add_argument("--ghosts", type=int, default=60, help="ghost egos per vehicle-time (default 60)")
+    c.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    c.add_argument("--lane-change-share", type=float, default=0.4,
+                   help="share of vehicle-times within 2 s before a lane change (default 0.4)")
+    c.add_argument("--approaches", default="predicted,markov",
+                   help="comma-separated: predicted, markov, markov_measured (default predicted,markov)")
+    _recording_args(c)
+    c.add_argument("--draws", type=int, default=1000, help="bootstrap draws for the 95%% intervals (default 1000)")
+    _common_args(c, outputs=("json", "plot"))
+    c.set_defaults(func=_calibrate)
+
+
+def _recording_args(p) -> None:
+    p.add_argument("--grid", default="auto",
+                   help="auto | paper | wide | FILE.json (default auto: the wide grid when speeds leave the paper's)")
+
+
+PARSERS = {"cutin": _cutin_parser, "sweep": _sweep_parser, "rearend": _rearend_parser, "traffic": _traffic_parser,
+           "calibrate": _calibrate_parser}
 OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", "write the figure to OUT.png"),
            "rerun": (".rrd", "write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")}
 
@@ -156,14 +179,6 @@ def _cutin(args) -> int:
     return _single_event(args, event)
 
 
-def _rearend_grid():
-    """The paper grid with vx from 0 m/s: a braking leader leaves the paper's 20..40 m/s."""
-    from warpfrs import Axis, Grid
-
-    g = Grid.paper()
-    return Grid(g.x, g.y, Axis(0.0, 40.0, 0.4, "grid.vx"), g.vy)
-
-
 def _sweep(args) -> int:
     _check_outputs(args)
     from scenarios.sweep import PAPER_MEAN_LEAD, cutin_events
@@ -228,20 +243,22 @@ def _numbers(text: str, flag: str) -> list:
 
 
 def _rearend(args) -> int:
+    """The rear-end event(s) on the wide grid: a braking leader leaves the paper's 20..40 m/s."""
     _check_outputs(args)
     from scenarios.rearend import RearEnd
     from scenarios.sweep import rearend_events
+    from warpfrs import Grid
 
     if args.sweep:
         with flags_for("v_ego", "v_lead", "gap", "decel"):
             events = rearend_events(_numbers(args.gaps, "--gaps"), _numbers(args.decels, "--decels"),
                                     args.v_ego, args.v_lead)
         return _run_sweep(args, events, (args.markov_init,), f"rear-end sweep ({len(events)} events)",
-                          "gap", "decel", grid=_rearend_grid())
+                          "gap", "decel", grid=Grid.wide())
     with flags_for("v_ego", "v_lead", "gap", "decel"):
         event = RearEnd(v_ego=args.v_ego, v_lead=args.v_lead, gap=args.gap, decel=args.decel)
     event.crash_time()
-    return _single_event(args, event, grid=_rearend_grid())
+    return _single_event(args, event, grid=Grid.wide())
 
 
 def _traffic(args) -> int:
@@ -249,3 +266,42 @@ def _traffic(args) -> int:
     from scenarios.traffic_risk import run_traffic
 
     return run_traffic(args, _loop(args, (args.markov_init,), keep_frs=False))
+
+
+def _calibrate(args) -> int:
+    """Handler of `warpfrs calibrate`: ghost egos on recordings, scores per approach."""
+    _check_outputs(args)
+    from predictor.data.samples import load_scenes
+    from scenarios import scores
+    from scenarios.approaches import parse_approaches
+    from scenarios.calibration import calibrate
+    from scenarios.grids import select_grid
+    from scenarios.sweep import write_json
+    from warpfrs.values import integer
+
+    with flags_for("samples", "ghosts", "draws", "approaches", "lane_change_share"):
+        samples, ghosts = integer(args.samples, "samples"), integer(args.ghosts, "ghosts")
+        draws = integer(args.draws, "draws")
+        approaches = parse_approaches(args.approaches)
+        scenes = load_scenes(args.folders)
+        grid = select_grid(args.grid, np.concatenate([t.velocity for s in scenes for t in s.tracks]))
+        loop = _loop(args, (), keep_frs=False, grid=grid)
+        result = calibrate(scenes, loop.predictor, loop.engine, samples, ghosts, args.seed, args.lane_change_share,
+                           approaches, args.collision, draws)
+    counts = result["counts"]
+    print(f"calibration: {result['config']['samples']} vehicle-times x {ghosts} ghosts = {counts['ghosts']} "
+          f"({counts['collisions']} collisions), {args.collision} rule, {result['seconds']:.0f} s")
+    print(scores.format_summary(result["approaches"]))
+    for name, summary in result["approaches"].items():
+        print(f"  {name}: {summary['ghosts_per_second']} ghosts/s")
+    if args.json:
+        write_json(args.json, result)
+    if args.plot:
+        from scenarios.plots import reliability_figure
+
+        reliability_figure(args.plot, result["approaches"],
+                           f"Reliability on {', '.join(args.folders)}: {counts['ghosts']} ghosts, {args.collision}")
+    for path in (args.json, args.plot):
+        if path:
+            print(f"wrote {path}")
+    return 0

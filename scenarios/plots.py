@@ -11,7 +11,10 @@ Event figure:
   the crash time.
 
 Sweep figure: the warning time (crash time minus the first time above 20%) per event and approach.
-Both functions return the ``matplotlib.figure.Figure`` they wrote (no pyplot, no global backend).
+
+Reliability figure (`warpfrs calibrate`): per approach the observed collision frequency against
+the mean P_col in each fixed bin, with the bin's count, above the counts per bin.
+All functions return the ``matplotlib.figure.Figure`` they wrote (no pyplot, no global backend).
 """
 import numpy as np
 
@@ -148,5 +151,45 @@ def sweep_figure(path: str, rows: list, title: str, x_key: str, group_key: str):
     ax.set_ylabel("warning time before the crash (s)")
     ax.set_title(f"{title}: warning time, crash time minus the first time P_col > {LEVEL}", fontsize=10)
     fig.legend(loc="outside lower center", ncol=len(groups), fontsize=7)   # a column per group
+    fig.savefig(path, dpi=DPI)
+    return fig
+
+
+def reliability_figure(path: str, summaries: dict, title: str):
+    """Write the reliability diagram of ``summaries`` (approach -> ``scores.summary``) to the PNG
+    ``path``: observed frequency against mean forecast per fixed bin, the diagonal a calibrated
+    forecast, counts per bin below. Returns the figure."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 8), layout="constrained")
+    ax, bars = fig.subplots(2, 1, height_ratios=[3, 1.2])
+    ax.plot([0, 100], [0, 100], color="0.6", lw=1, ls="--", label="calibrated")
+    names = list(summaries)
+    width = 0.8 / max(len(names), 1)
+    for n, name in enumerate(names):
+        table = [b for b in summaries[name]["reliability"] if b["count"]]
+        x = [100 * b["mean_p"] for b in table]
+        y = [100 * b["observed"] for b in table]
+        ece = summaries[name]["ece_fixed"]
+        ax.plot(x, y, STYLES.get(name, "o-"), color=COLOURS.get(name), ms=5,
+                label=f"{LABELS.get(name, name)}: ECE {ece:.4f}, Brier {summaries[name]['brier']:.4f}")
+        for xi, yi, b in zip(x, y, table):
+            ax.annotate(f"{b['count']}", (xi, yi), textcoords="offset points", xytext=(4, -10), fontsize=7,
+                        color=COLOURS.get(name))
+        every = summaries[name]["reliability"]
+        bars.bar(np.arange(len(every)) + (n - (len(names) - 1) / 2) * width, [b["count"] for b in every], width,
+                 color=COLOURS.get(name), label=LABELS.get(name, name))
+    ax.set_xlim(-2, 102)
+    ax.set_ylim(-2, 102)
+    ax.set_aspect("equal")
+    ax.set_xlabel("mean P_col in the bin (%)")
+    ax.set_ylabel("observed collision frequency (%)")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8, loc="upper left")
+    edges = summaries[names[0]]["reliability"]
+    bars.set_xticks(np.arange(len(edges)), [f"{100 * b['low']:g}-{100 * b['high']:g}" for b in edges])
+    bars.set_yscale("log")
+    bars.set_xlabel("P_col bin (%)")
+    bars.set_ylabel("ghosts (count)")
     fig.savefig(path, dpi=DPI)
     return fig

@@ -155,7 +155,8 @@ def equal_count_edges(p, bins: int = 10) -> tuple:
     left = np.maximum(right - 1, 0)
     nearest = np.where(np.abs(cuts[left] - targets) <= np.abs(cuts[right] - targets), cuts[left], cuts[right])
     chosen = np.unique(nearest)
-    return (0.0, *((s[chosen - 1] + s[chosen]) / 2).tolist(), 1.0)
+    inner = np.unique((s[chosen - 1] + s[chosen]) / 2)
+    return (0.0, *inner[(inner > 0.0) & (inner < 1.0)].tolist(), 1.0)  # a midpoint may round onto 0 or 1
 
 
 def ece(p, y, edges=FIXED_EDGES) -> float:

@@ -284,3 +284,11 @@ def test_format_summary_compares_approaches():
 def test_input_errors_name_the_argument(call, name):
     with pytest.raises(InputError, match="^" + re.escape(name) + r"\W"):
         call()
+
+
+def test_equal_count_edges_never_repeat_the_ends():
+    """Forecasts a rounding step away from 0 and 1 put their midpoints onto 0 or 1 in float64:
+    those splits are dropped, the edges still strictly increase."""
+    p = np.r_[np.zeros(5), np.full(5, 1e-17), np.linspace(0.2, 0.8, 10), np.full(5, np.nextafter(1.0, 0)), np.ones(5)]
+    edges = equal_count_edges(p, bins=6)
+    assert edges[0] == 0.0 and edges[-1] == 1.0 and np.all(np.diff(edges) > 0)

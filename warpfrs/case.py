@@ -12,7 +12,7 @@ from warpfrs.constraints import Constraints
 from warpfrs.engine import MAPPINGS
 from warpfrs.errors import InputError
 from warpfrs.frs import Result, propagate
-from warpfrs.grid import Axis, Grid, Inputs
+from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
 from warpfrs.values import number, numbers
@@ -70,8 +70,8 @@ class Case:
             raise InputError(f"mapping: unknown mapping {mapping!r}; expected one of {', '.join(MAPPINGS)}")
         dt = data.get("dt", 0.4)
         dt = number(dt, "dt", positive=True)
-        grid = _grid(data.get("grid"))
-        inputs = _inputs(data.get("inputs"))
+        grid = Grid.paper() if data.get("grid") is None else Grid.parse(data["grid"])
+        inputs = Inputs.paper() if data.get("inputs") is None else Inputs.parse(data["inputs"])
         constraints = Constraints.parse(data["constraints"]) if "constraints" in data else Constraints()
         initial = Initial.parse(data["initial"])
         initial.distribution(grid, mapping)  # checks that the initial state lies on the grid
@@ -113,26 +113,6 @@ def parse_model(value, steps: int, inputs: Inputs):
 
 def _reject_constant(name: str):
     raise InputError(f"case: {name} is not allowed (numbers must be finite)")
-
-
-def _axes(value, key: str, names: tuple) -> list:
-    if not isinstance(value, dict):
-        raise InputError(f"{key}: expected an object with keys {', '.join(names)}")
-    unknown = sorted(set(value) - set(names))
-    if unknown:
-        raise InputError(f"{key}.{unknown[0]}: unknown key")
-    missing = [n for n in names if n not in value]
-    if missing:
-        raise InputError(f"{key}.{missing[0]}: missing")
-    return [Axis.parse(value[n], f"{key}.{n}") for n in names]
-
-
-def _grid(value) -> Grid:
-    return Grid.paper() if value is None else Grid(*_axes(value, "grid", ("x", "y", "vx", "vy")))
-
-
-def _inputs(value) -> Inputs:
-    return Inputs.paper() if value is None else Inputs(*_axes(value, "inputs", ("ax", "ay")))
 
 
 def _vehicle(value, key: str, allowed: set) -> Vehicle:

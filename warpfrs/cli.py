@@ -23,6 +23,7 @@ COMMANDS = {
     "sweep": ("scenarios.cli", "the paper's 33 cut-in events: time to 20% and the mean lead"),
     "rearend": ("scenarios.cli", "rear-end event: the leader brakes hard (--sweep: gaps x decelerations)"),
     "traffic": ("scenarios.cli", "false alarms: the loop over every ego/neighbour pair of a recording"),
+    "calibrate": ("scenarios.cli", "is P_col a probability? ghost egos on recordings: Brier, ECE, reliability"),
 }
 DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
 

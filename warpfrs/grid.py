@@ -71,6 +71,33 @@ class Grid:
         return cls(Axis(-2.0, 80.0, 2.0, "grid.x"), Axis(-4.0, 4.0, 1.0, "grid.y"),
                    Axis(20.0, 40.0, 0.4, "grid.vx"), Axis(-2.5, 2.5, 0.2, "grid.vy"))
 
+    @classmethod
+    def wide(cls) -> "Grid":
+        """The paper's grid with vx from 0 m/s (congested traffic, braking): 42 x 9 x 101 x 26 states."""
+        g = cls.paper()
+        return cls(g.x, g.y, Axis(0.0, 40.0, 0.4, "grid.vx"), g.vy)
+
+    @classmethod
+    def parse(cls, value, key: str = "grid") -> "Grid":
+        """A grid from `{"x": [lo, hi, step], "y": ..., "vx": ..., "vy": ...}` (case and grid files)."""
+        return cls(*_axes(value, key, ("x", "y", "vx", "vy")))
+
+    @classmethod
+    def load(cls, path: str) -> "Grid":
+        """A grid from a JSON file holding the object `parse` takes."""
+        import json
+
+        try:
+            with open(path, encoding="utf-8") as fh:
+                value = json.loads(fh.read(1 << 16))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"{path}: not a readable grid file ({exc})") from None
+        return cls.parse(value, "grid")
+
+    def as_dict(self) -> dict:
+        """The `parse` form: {"x": [lo, hi, step], ...}."""
+        return {name: [a.lo, a.hi, a.step] for name, a in zip(("x", "y", "vx", "vy"), self.axes)}
+
     @property
     def axes(self) -> tuple:
         return (self.x, self.y, self.vx, self.vy)
@@ -94,6 +121,11 @@ class Inputs:
     ay: Axis
 
     @classmethod
+    def parse(cls, value, key: str = "inputs") -> "Inputs":
+        """Inputs from `{"ax": [lo, hi, step], "ay": [lo, hi, step]}` (case files)."""
+        return cls(*_axes(value, key, ("ax", "ay")))
+
+    @classmethod
     def paper(cls) -> "Inputs":
         """The paper's 9 x 7 = 63 inputs (ay read as -1.5..1.5, the only reading that gives 63)."""
         return cls(Axis(-5.0, 3.0, 1.0, "inputs.ax"), Axis(-1.5, 1.5, 0.5, "inputs.ay"))
@@ -115,3 +147,16 @@ class Inputs:
         lower[0] = -np.inf
         upper[-1] = np.inf
         return lower, upper
+
+
+def _axes(value, key: str, names: tuple) -> list:
+    """The axes `names` of a JSON object, each `[lo, hi, step]`; InputError naming the key."""
+    if not isinstance(value, dict):
+        raise InputError(f"{key}: expected an object with keys {', '.join(names)}")
+    unknown = sorted(set(value) - set(names))
+    if unknown:
+        raise InputError(f"{key}.{unknown[0]}: unknown key")
+    missing = [n for n in names if n not in value]
+    if missing:
+        raise InputError(f"{key}.{missing[0]}: missing")
+    return [Axis.parse(value[n], f"{key}.{n}") for n in names]

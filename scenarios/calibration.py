@@ -1,0 +1,142 @@
+"""Ghost-ego calibration: is P_col a probability on a recording?
+
+A recorded vehicle cannot react to an ego that was never there, so ghosts give outcomes that the
+FRS must predict without interaction:
+
+1. Vehicle-times: (vehicle, t) with 2 s of history and future in the recording and a speed on the
+   grid; `lane_change_share` of them within 2 s before a lane change (sample label left/right),
+   the rest keeping their lane.
+2. Ghosts: per vehicle-time G ego plans at constant velocity, in the vehicle's lane or one lane
+   left or right (equal shares among the lanes that exist), starting dx0 ~ U[DX0] m ahead of it
+   at its own speed plus dv ~ U[DV] m/s, centred in that lane, a `Vehicle()` box (4 m x 2 m).
+3. Outcome: 1 when the vehicle's recorded centre at t + 0.4 .. t + 2.0 s lies within
+   |dx| < (L_s + L_e) / 2 and |dy| < (W_s + W_e) / 2 of the ghost's centre at one of those
+   steps, L_s, W_s the vehicle's own box: exactly the event P_col estimates.
+4. Forecast: each approach's P_col for the ghost (`scenarios.approaches`), scored with
+   `scenarios.scores` (Brier, log loss, AUROC, ECE, reliability, alarm rates, bootstrap by vehicle,
+   split by lane (same / adjacent) and maneuver (keep / lane change)).
+
+All draws come from one generator seeded by `seed`: the same arguments give the same numbers.
+"""
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from predictor.constants import DT, FUTURE_EVERY, HORIZON, KEEP, MANEUVERS
+from predictor.data.samples import candidates, frames_per_step, sample_arrays
+from scenarios import scores
+from scenarios.approaches import Approaches
+from scenarios.grids import on_grid
+from warpfrs.collision import Vehicle, combine, half_extents
+from warpfrs.errors import InputError
+
+DX0 = (-14.0, 22.0)   # m, ghost centre ahead of the vehicle's at t
+DV = (-4.0, 4.0)      # m/s, ghost speed minus the vehicle's
+GHOST = Vehicle()     # the ghost's box
+CHUNK = 16            # vehicle-times per batch of FRS calls
+
+
+@dataclass
+class Ghosts:
+    """G ghosts of each of N vehicle-times: plans in each vehicle's grid frame and outcomes."""
+
+    plans: np.ndarray     # (N, G, K, 2) m, ghost centres at t + 0.4 .. t + 2.0 relative to the vehicle at t
+    outcome: np.ndarray   # (N, G) bool
+    adjacent: np.ndarray  # (N, G) bool: the ghost drives in a lane next to the vehicle's
+
+
+def draw_vehicle_times(scenes, samples: int, lane_change_share: float, grid, rng) -> np.ndarray:
+    """Rows of `samples.candidates` (scene, track, index, label): `samples` vehicle-times with a
+    speed on `grid`, round(lane_change_share * samples) of them before a lane change."""
+    cand = candidates(scenes, stride=1)
+    if len(cand) == 0:
+        raise InputError("no vehicle has 2 s of history and 2 s of future in the recordings")
+    speed = np.array([scenes[s].tracks[k].velocity[i] for s, k, i, _ in cand])
+    cand = cand[on_grid(grid, speed)]
+    changing = cand[:, 3] != KEEP
+    want = int(round(lane_change_share * samples))
+    pools = (cand[changing], cand[~changing])
+    counts = (min(want, len(pools[0])), min(samples - want, len(pools[1])))
+    if sum(counts) < samples:
+        raise InputError(f"samples: {samples} vehicle-times asked, the recordings hold {counts[0]} before a lane "
+                         f"change and {counts[1]} keeping their lane on this grid (of {want} and {samples - want} "
+                         f"wanted); ask for fewer or a smaller --lane-change-share")
+    picked = [pool[rng.choice(len(pool), n, replace=False)] for pool, n in zip(pools, counts)]
+    return np.concatenate(picked)
+
+
+def draw_ghosts(scenes, rows: np.ndarray, ghosts: int, rng) -> Ghosts:
+    """`ghosts` ghosts for each vehicle-time of `rows`, and whether the vehicle overlaps each."""
+    tau = DT * np.arange(1, HORIZON + 1)                                   # (K,) s
+    plans = np.zeros((len(rows), ghosts, HORIZON, 2))
+    outcome = np.zeros((len(rows), ghosts), dtype=bool)
+    adjacent = np.zeros((len(rows), ghosts), dtype=bool)
+    for n, (s, k, i, _) in enumerate(rows):
+        scene, track = scenes[s], scenes[s].tracks[k]
+        lanes = np.arange(len(scene.bounds) - 1)
+        lane = track.lane[i]
+        choices = lanes[np.abs(lanes - lane) <= 1]
+        ghost_lane = rng.choice(choices, ghosts)
+        centre_y = (scene.bounds[ghost_lane] + scene.bounds[ghost_lane + 1]) / 2          # (G,) m
+        here = track.position[i]
+        dx0, dv = rng.uniform(*DX0, ghosts), rng.uniform(*DV, ghosts)
+        plans[n, :, :, 0] = dx0[:, None] + (track.velocity[i, 0] + dv)[:, None] * tau[None]
+        plans[n, :, :, 1] = (centre_y - here[1])[:, None]
+        future = track.position[i + FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, HORIZON + 1)]
+        gap = np.abs((future - here)[None] - plans[n])                                     # (G, K, 2)
+        half = half_extents(Vehicle(track.length, track.width), GHOST)
+        outcome[n] = np.any((gap[..., 0] < half[0]) & (gap[..., 1] < half[1]), axis=1)
+        adjacent[n] = ghost_lane != lane
+    return Ghosts(plans, outcome, adjacent)
+
+
+def calibrate(scenes, predictor, engine, samples: int, ghosts: int, seed: int = 0, lane_change_share: float = 0.4,
+              approaches=("predicted", "markov"), collision: str = "product", draws: int = 1000,
+              progress: bool = True) -> dict:
+    """The calibration of each approach on `scenes` (module docstring); a JSON-ready dict."""
+    from tqdm import tqdm
+
+    if not 0 <= lane_change_share <= 1:
+        raise InputError(f"lane_change_share: must lie in [0, 1], got {lane_change_share}")
+    rng = np.random.default_rng(seed)
+    rows = draw_vehicle_times(scenes, samples, lane_change_share, engine.grid, rng)
+    drawn = draw_ghosts(scenes, rows, ghosts, rng)
+    runner = Approaches(engine, approaches, collision, batch=CHUNK * (ghosts if collision == "first_hit" else 1),
+                        ego=GHOST)
+    forecast = {name: np.zeros((len(rows), ghosts)) for name in approaches}
+    start = time.perf_counter()
+    bar = tqdm(total=len(rows), desc="vehicle-times", unit="vehicle-time", disable=not progress)
+    for c in range(0, len(rows), CHUNK):
+        part = rows[c:c + CHUNK]
+        prediction = None
+        if "predicted" in approaches:
+            prediction = predictor.predict(sample_arrays(scenes, part, progress=False))
+        tracks = [scenes[s].tracks[k] for s, k, _, _ in part]
+        states = [[0.0, 0.0, *t.velocity[i]] for t, (_, _, i, _) in zip(tracks, part)]
+        accels = [t.acceleration[i] for t, (_, _, i, _) in zip(tracks, part)]
+        boxes = [Vehicle(t.length, t.width) for t in tracks]
+        scored = runner.assess(prediction, np.arange(len(part)), states, accels, drawn.plans[c:c + CHUNK], boxes)
+        for name, (p_step, _) in scored.items():
+            forecast[name][c:c + CHUNK] = np.clip(combine(p_step, collision), 0.0, 1.0)
+        bar.update(len(part))
+    bar.close()
+    vehicles = [(scenes[s].tracks[k].recording, scenes[s].tracks[k].id) for s, k, _, _ in rows]
+    groups = np.repeat(np.unique(vehicles, axis=0, return_inverse=True)[1].ravel(), ghosts)
+    maneuver = np.repeat(np.where(rows[:, 3] == KEEP, "keep", "lane_change"), ghosts)
+    strata = {"lane": np.where(drawn.adjacent.ravel(), "adjacent", "same"), "maneuver": maneuver}
+    y = drawn.outcome.ravel().astype(float)
+    out = {"config": {"samples": int(len(rows)), "ghosts": ghosts, "seed": seed, "lane_change_share": lane_change_share,
+                      "collision": collision, "grid": engine.grid.as_dict(), "device": engine.device,
+                      "dx0": DX0, "dv": DV},
+           "counts": {"ghosts": int(y.size), "collisions": int(y.sum()),
+                      "lane_changes": {m: int((rows[:, 3] == i).sum()) for i, m in enumerate(MANEUVERS)}},
+           "seconds": round(time.perf_counter() - start, 2),
+           "approaches": {}}
+    for name in approaches:
+        summary = scores.summary(forecast[name].ravel(), y, groups=groups, strata=strata, draws=draws, seed=seed)
+        summary["seconds"] = round(runner.seconds[name], 2)
+        summary["ghosts_per_second"] = round(y.size / max(runner.seconds[name], 1e-9), 1)
+        out["approaches"][name] = summary
+    return out
+
