@@ -35,6 +35,7 @@ DX0 = (-14.0, 22.0)   # m, ghost centre ahead of the vehicle's at t
 DV = (-4.0, 4.0)      # m/s, ghost speed minus the vehicle's
 GHOST = Vehicle()     # the ghost's box
 CHUNK = 16            # vehicle-times per batch of FRS calls
+BATCH = 64            # FRS per real-time call in the first-hit mode (a FRS per ghost)
 
 
 @dataclass
@@ -102,8 +103,7 @@ def calibrate(scenes, predictor, engine, samples: int, ghosts: int, seed: int = 
     rng = np.random.default_rng(seed)
     rows = draw_vehicle_times(scenes, samples, lane_change_share, engine.grid, rng)
     drawn = draw_ghosts(scenes, rows, ghosts, rng)
-    runner = Approaches(engine, approaches, collision, batch=CHUNK * (ghosts if collision == "first_hit" else 1),
-                        ego=GHOST)
+    runner = Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST)
     forecast = {name: np.zeros((len(rows), ghosts)) for name in approaches}
     start = time.perf_counter()
     bar = tqdm(total=len(rows), desc="vehicle-times", unit="vehicle-time", disable=not progress)
