@@ -24,13 +24,25 @@ def _cutin_parser(c) -> None:
     c.add_argument("--lane-width", type=float, default=3.75, help="m (default 3.75)")
     c.add_argument("--render", help="play the event in highway-env with P_col on the frames: OUT.gif "
                                     "or a folder for PNG frames")
+    _write_recording_arg(c)
     c.set_defaults(func=_cutin)
 
 
 def _sweep_parser(s) -> None:
+    from argparse import BooleanOptionalAction
+
     _common_args(s)
     s.add_argument("--markov-init", choices=("zero", "measured", "both"), default="both",
                    help="Markov baseline's initial input (default both)")
+    s.add_argument("--twins", action=BooleanOptionalAction, default=True,
+                   help="also assess per event two near-miss twins that never crash (the cut-in aborted 0.25 m "
+                        "short of the marking; the same cut-in with the ego 1 s behind the other car when the "
+                        "boxes begin to overlap laterally) at the event's assessment times, every time of every "
+                        "run, and report the warning time at matched false alarms (default on; --no-twins: the "
+                        "20%% crossings only, each approach stopping at its first unless --rerun)")
+    s.add_argument("--plot-twins", help="write the mean warning time against the share of twins alarmed, a point "
+                                        "per threshold and a curve per approach, to OUT.png (needs --twins; "
+                                        "--plot keeps the warning time per event)")
     s.set_defaults(func=_sweep)
 
 
@@ -40,10 +52,42 @@ def _rearend_parser(r) -> None:
     r.add_argument("--v-lead", type=float, default=30.0, help="leader speed before braking, m/s (default 30)")
     r.add_argument("--gap", type=float, default=25.0, help="centre-to-centre gap when braking starts, m (default 25)")
     r.add_argument("--decel", type=float, default=6.0, help="leader's deceleration, m/s^2 (default 6)")
-    r.add_argument("--sweep", action="store_true", help="run every --gaps x --decels event instead")
+    single = r.add_mutually_exclusive_group()
+    single.add_argument("--sweep", action="store_true", help="run every --gaps x --decels event instead")
+    _write_recording_arg(single)
     r.add_argument("--gaps", default="15,20,25,30,35", help="sweep gaps, m (default 15,20,25,30,35)")
     r.add_argument("--decels", default="4,6,8", help="sweep decelerations, m/s^2 (default 4,6,8)")
     r.set_defaults(func=_rearend)
+
+
+def _write_recording_arg(p) -> None:
+    p.add_argument("--write-recording", metavar="DIR",
+                   help="also write the event (ego and other car, t = -2 s to the last assessment + 2 s) as a "
+                        "highD-format recording into DIR, for `warpfrs assess --recording DIR`")
+
+
+def _assess_parser(a) -> None:
+    from scenarios.assess import REACH_X
+
+    a.epilog = ("Every 0.2 s while the ego is observed with 2 s of recorded future, each neighbour in reach "
+                f"(another vehicle of its carriageway whose centre is within {REACH_X:g} m of the ego's along "
+                "the road, at most one lane aside, with 2 s of recorded history) gets its FRS and P_col against "
+                "the ego's recorded future at t + 0.4 .. t + 2.0 s, per approach. A neighbour whose speed is "
+                "off the grid is skipped and counted. No neighbour in reach is not an error: the run says so "
+                "in one line and writes empty results.")
+    a.add_argument("--recording", required=True, metavar="DIR", help="folder of highD-format recordings")
+    a.add_argument("--ego", required=True, metavar="ID",
+                   help="the ego's vehicle id; REC:ID (recording id, vehicle id) when several recordings of "
+                        "the folder have that id")
+    a.add_argument("--from", dest="start", type=float, default=-np.inf, metavar="T",
+                   help="first assessment time, s of the recording (frame / frame rate; default: the first)")
+    a.add_argument("--to", dest="stop", type=float, default=np.inf, metavar="T",
+                   help="last assessment time, s of the recording (default: the last)")
+    a.add_argument("--approaches", default="predicted,markov",
+                   help="comma-separated: predicted, markov, markov_measured (default predicted,markov)")
+    _recording_args(a)
+    _common_args(a)
+    a.set_defaults(func=_assess)
 
 
 def _traffic_parser(t) -> None:
@@ -81,7 +125,7 @@ def _recording_args(p) -> None:
 
 
 PARSERS = {"cutin": _cutin_parser, "sweep": _sweep_parser, "rearend": _rearend_parser, "traffic": _traffic_parser,
-           "calibrate": _calibrate_parser}
+           "calibrate": _calibrate_parser, "assess": _assess_parser}
 OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", "write the figure to OUT.png"),
            "rerun": (".rrd", "write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")}
 
@@ -130,6 +174,11 @@ def _single_event(args, event, grid=None) -> int:
     """Run one event, print its times to 20%, write the requested outputs."""
     from scenarios import sweep
 
+    if args.write_recording:
+        from scenarios.event_recording import check_event
+
+        with flags_for("lane_width"):
+            check_event(args.write_recording, event)
     keep = bool(args.plot or args.rerun)
     loop = _loop(args, (args.markov_init,), keep_frs=keep, grid=grid, progress=True)
     result = loop.run(event)
@@ -151,6 +200,12 @@ def _single_event(args, event, grid=None) -> int:
     for path in (args.json, args.plot, args.rerun, getattr(args, "render", None)):
         if path:
             print(f"wrote {path}")
+    if args.write_recording:
+        from scenarios.event_recording import write_event
+
+        ego = write_event(args.write_recording, event)
+        print(f"wrote {args.write_recording}: the ego is vehicle {ego} "
+              f"(warpfrs assess --recording {args.write_recording} --ego {ego})")
     return 0
 
 
@@ -181,31 +236,43 @@ def _cutin(args) -> int:
 
 def _sweep(args) -> int:
     _check_outputs(args)
-    from scenarios.sweep import PAPER_MEAN_LEAD, cutin_events
+    from scenarios.sweep import PAPER_MEAN_LEAD, cutin_events, twin_events
+    from warpfrs.errors import InputError
+    from warpfrs.outputs import check_output
 
+    if args.plot_twins is not None:
+        if not args.twins:
+            raise InputError("--plot-twins: needs the twins (drop --no-twins)")
+        check_output(args.plot_twins, "--plot-twins", ".png")
     inits = ("zero", "measured") if args.markov_init == "both" else (args.markov_init,)
-    return _run_sweep(args, cutin_events(), inits, "cut-in sweep (33 events)", "v_ego", "v_diff",
-                      paper_lead=PAPER_MEAN_LEAD)
+    events = cutin_events()
+    return _run_sweep(args, events, inits, f"cut-in sweep ({len(events)} events)", "v_ego", "v_diff",
+                      paper_lead=PAPER_MEAN_LEAD, twins=twin_events(events) if args.twins else ())
 
 
-def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_lead=None) -> int:
+def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_lead=None, twins=()) -> int:
+    """Run ``events`` and their non-crash ``twins`` (``scenarios.sweep.Twin``), print, write the outputs.
+    Without twins each approach stops at its first 20% crossing unless a recording keeps every FRS."""
     import time
 
     from scenarios import sweep
 
     for event in events:
         event.crash_time()
-    loop = _loop(args, inits, keep_frs=bool(args.rerun), stop_above=not args.rerun, grid=grid)
+    loop = _loop(args, inits, keep_frs=bool(args.rerun), stop_above=not (args.rerun or twins), grid=grid)
     start = time.perf_counter()
-    pairs = sweep.run_events(loop, events)
+    runs = sweep.run_events(loop, list(events) + list(twins))
     seconds = time.perf_counter() - start
+    pairs, twin_pairs = runs[:len(events)], runs[len(events):]
     record = sweep.sweep_record(pairs)
     names = list(pairs[0][1].p_col)
     record["seconds"] = round(seconds, 1)
     record["ms_per_assessment"] = {
-        n: round(1e3 * sum(r.seconds[n] for _, r in pairs) / max(sum(r.calls[n] for _, r in pairs), 1), 1)
+        n: round(1e3 * sum(r.seconds[n] for _, r in runs) / max(sum(r.calls[n] for _, r in runs), 1), 1)
         for n in names}
-    print(f"{title}: {len(pairs)} events in {seconds:.0f} s")
+    if twins:
+        record.update(sweep.twins_record(pairs, twin_pairs))
+    print(f"{title}: {len(pairs)} events" + (f" and {len(twin_pairs)} twins" if twins else "") + f" in {seconds:.0f} s")
     print(f"  events crossing 20%: {record['crossed']}")
     for key in ("mean_lead", "mean_lead_measured"):
         if key in record:
@@ -213,18 +280,25 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
             text = "n/a" if value is None else f"{value:+.2f} s"
             paper = f" (the paper: {paper_lead} s)" if paper_lead is not None and key == "mean_lead" else ""
             print(f"  {key}: {text}{paper}")
+    if twins:
+        print(sweep.format_twins(record))
     print("  ms per assessment: " + ", ".join(f"{n} {v}" for n, v in record["ms_per_assessment"].items()))
+    plot_twins = getattr(args, "plot_twins", None)
     if args.json:
         sweep.write_json(args.json, record)
     if args.plot:
         from scenarios.plots import sweep_figure
 
         sweep_figure(args.plot, record["events"], title, x_key, group_key)
+    if plot_twins:
+        from scenarios.plots import twins_figure
+
+        twins_figure(plot_twins, record, title)
     if args.rerun:
         from scenarios.rerun_log import write_recording
 
-        write_recording(args.rerun, pairs, loop.engine.grid)
-    for path in (args.json, args.plot, args.rerun):
+        write_recording(args.rerun, runs, loop.engine.grid)
+    for path in (args.json, args.plot, plot_twins, args.rerun):
         if path:
             print(f"wrote {path}")
     return 0
@@ -302,6 +376,41 @@ def _calibrate(args) -> int:
         reliability_figure(args.plot, result["approaches"],
                            f"Reliability on {', '.join(args.folders)}: {counts['ghosts']} ghosts, {args.collision}")
     for path in (args.json, args.plot):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
+def _assess(args) -> int:
+    """Handler of `warpfrs assess`: the risk loop over the neighbours of one recorded ego."""
+    _check_outputs(args)
+    from predictor.data.samples import load_scenes
+    from scenarios import assess
+    from scenarios.approaches import parse_approaches
+    from scenarios.grids import select_grid
+    from scenarios.sweep import write_json
+    from warpfrs.errors import InputError
+
+    if args.start > args.stop:
+        raise InputError(f"--from: {args.start:g} s is after --to {args.stop:g} s")
+    with flags_for("ego", "approaches"):
+        approaches = parse_approaches(args.approaches)
+        try:
+            scenes = load_scenes([args.recording])
+        except InputError as exc:
+            raise InputError(f"--recording {exc}") from None
+        selection = assess.select(scenes, args.ego, args.start, args.stop)
+    loop = _loop(args, (), keep_frs=False, grid=select_grid(args.grid, selection.velocity))
+    result = assess.assess(selection, loop.predictor, loop.engine, approaches, args.collision,
+                           keep_frs=bool(args.rerun), progress=True)
+    print("\n".join(assess.describe(result)))
+    if args.json:
+        write_json(args.json, assess.record(result))
+    if args.plot:
+        assess.figure(args.plot, result)
+    if args.rerun:
+        assess.write_rerun(args.rerun, result)
+    for path in (args.json, args.plot, args.rerun):
         if path:
             print(f"wrote {path}")
     return 0

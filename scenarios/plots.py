@@ -12,6 +12,12 @@ Event figure:
 
 Sweep figure: the warning time (crash time minus the first time above 20%) per event and approach.
 
+Twins figure (`warpfrs sweep --plot-twins`): per approach and alarm threshold, the mean warning time
+on the crash events (s) against the share of near-miss twins alarmed (%), a point per threshold
+(labelled with it, and with the share of crashes warned when not all are), the false-alarm budget
+and each approach's matched threshold (the smallest within the budget, star); definitions in
+`scenarios.sweep`.
+
 Reliability figure (`warpfrs calibrate`): per approach the observed collision frequency against
 the mean P_col in each fixed bin, with the bin's count, above the counts per bin.
 All functions return the ``matplotlib.figure.Figure`` they wrote (no pyplot, no global backend).
@@ -191,5 +197,41 @@ def reliability_figure(path: str, summaries: dict, title: str):
     bars.set_yscale("log")
     bars.set_xlabel("P_col bin (%)")
     bars.set_ylabel("ghosts (count)")
+    fig.savefig(path, dpi=DPI)
+    return fig
+
+
+def twins_figure(path: str, record: dict, title: str):
+    """Write the mean warning time against the twins' false-alarm share of a sweep ``record`` (its
+    ``warning_vs_false_alarm``, ``false_alarm_budget`` and ``matched_threshold``) to the PNG ``path``,
+    a curve per approach, a point per threshold. Returns the figure."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 5.5), layout="constrained")
+    ax = fig.subplots()
+    budget = record["false_alarm_budget"]
+    ax.axvspan(-2, 100 * budget, color="0.92", zorder=0, label=f"false-alarm budget ({budget:.0%} of the twins)")
+    for n, (name, rows) in enumerate(record["warning_vs_false_alarm"].items()):
+        shown = [r for r in rows if r["mean_warning_time"] is not None]   # thresholds that warn of a crash
+        x = [100 * r["false_alarm_share"] for r in shown]                 # %
+        y = [r["mean_warning_time"] for r in shown]                       # s
+        matched = record["matched_threshold"][name]
+        when = "no threshold within the budget" if matched is None else f"matched threshold {matched:.0%}"
+        ax.plot(x, y, STYLES[name], color=COLOURS[name], ms=5, label=f"{LABELS[name]}: {when}")
+        labels = {}   # one label per point, naming every threshold there
+        for xi, yi, r in zip(x, y, shown):
+            warned = "" if r["warned_share"] == 1 else f" ({r['warned_share']:.0%} warned)"
+            labels.setdefault((xi, yi), []).append(f"{r['threshold']:.0%}{warned}")
+            if r["threshold"] == matched:
+                ax.plot(xi, yi, "*", ms=14, color=COLOURS[name], mec="k", zorder=3)
+        for point, names in labels.items():   # each approach's labels a line below the previous one's
+            ax.annotate(", ".join(names), point, textcoords="offset points", xytext=(6, 4 - 10 * n), fontsize=7,
+                        color=COLOURS[name])
+    ax.set_xlim(-2, 102)
+    ax.set_xlabel("twins alarmed: false-alarm share (%), P_col >= threshold at any assessment time")
+    ax.set_ylabel("mean warning time on the warned crashes (s)")
+    ax.set_title(f"{title}: warning time against false alarms on the twins\n"
+                 f"a point per alarm threshold; star: the smallest threshold within {budget:.0%}", fontsize=10)
+    ax.legend(fontsize=8, loc="best")
     fig.savefig(path, dpi=DPI)
     return fig

@@ -4,16 +4,43 @@ The paper's 33 cut-in events: v_ego 25..35 m/s in 1 m/s steps, v_s = v_ego - v_d
 {2, 3, 4}. Rear-end sweeps: gaps x decelerations. Per event the crash time and each approach's
 first time above 20%; the lead is t20_markov - t20_predicted (s, positive = the prediction-based
 approach warns earlier), averaged over the events where both cross.
+
+Near-miss twins (``twin_events``): per crash event of a cut-in sweep, the aborted cut-in and the
+wide gap of ``scenarios.cutin``, events that never crash, each assessed at its crash event's
+assessment times (0, 0.2, ... s before the crash time). Per approach and alarm threshold theta
+(``scenarios.scores.THRESHOLDS``, P_col >= theta raises an alarm):
+
+- first alarm of a run: its first assessment time t_i with P_col(t_i) >= theta; none if no t_i has.
+- warning time of a crash event: its crash time minus its first alarm (s); without an alarm the
+  event is not warned. Warned share: warned crash events / crash events; mean warning time: the
+  mean over the warned ones (None when none is).
+- false-alarm share: twins with an alarm at any of their assessment times / twins.
+- matched threshold: the smallest theta whose false-alarm share is at most ``FALSE_ALARM_BUDGET``
+  (10%); the share never grows with theta, so every larger theta meets the budget too. None when
+  no theta does.
+- matched lead over a Markov baseline: the mean, over the crash events both approaches warn at
+  their own matched thresholds, of the prediction-based warning time minus the baseline's (s,
+  positive = the prediction-based approach warns earlier at the same false-alarm budget); None
+  when either approach has no matched threshold or no event is warned by both.
+
+The twins' alarms need every assessment time, the warning times every threshold's first crossing:
+these tables refuse runs with skipped (NaN) times (``RiskLoop(stop_above=True)``). ``t20`` keeps
+its strict P_col > 20%.
 """
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.cutin import CutIn
+from scenarios.cutin import AbortedCutIn, CutIn, aborted_twin, wide_gap_twin
 from scenarios.rearend import RearEnd
+from scenarios.scores import THRESHOLDS
+from warpfrs.errors import InputError
 from warpfrs.outputs import atomic_write
 
 PAPER_MEAN_LEAD = 0.76  # s
+FALSE_ALARM_BUDGET = 0.1
+TWIN_KINDS = {"aborted": aborted_twin, "wide_gap": wide_gap_twin}   # kind -> crash event -> twin event
 
 
 def cutin_events(v_egos=range(25, 36), v_diffs=(2, 3, 4)) -> list:
@@ -22,6 +49,48 @@ def cutin_events(v_egos=range(25, 36), v_diffs=(2, 3, 4)) -> list:
 
 def rearend_events(gaps, decels, v_ego: float = 30.0, v_lead: float = 30.0) -> list:
     return [RearEnd(v_ego=v_ego, v_lead=v_lead, gap=float(g), decel=float(a)) for g in gaps for a in decels]
+
+
+@dataclass(frozen=True)
+class Twin:
+    """``event``, a non-crash twin of the crash event ``crash`` (``kind`` one of ``TWIN_KINDS``), as
+    the risk loop assesses it: at ``assessment_times(crash_time())``, so ``crash_time`` answers the
+    end of its window, the crash event's crash time (s); the motion is ``event``'s."""
+
+    crash: CutIn
+    kind: str
+    event: CutIn
+
+    @property
+    def name(self) -> str:
+        return f"{self.crash.name}_{self.kind}"
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return self.event.bounds
+
+    @property
+    def length(self) -> float:
+        return self.event.length
+
+    @property
+    def width(self) -> float:
+        return self.event.width
+
+    def crash_time(self) -> float:
+        """The end of the assessment window (s): the crash event's crash time."""
+        return self.crash.crash_time()
+
+    def ego(self, t):
+        return self.event.ego(t)
+
+    def other(self, t):
+        return self.event.other(t)
+
+
+def twin_events(events) -> list:
+    """Every ``TWIN_KINDS`` twin of every crash event, in the order of ``events``."""
+    return [Twin(event, kind, make(event)) for event in events for kind, make in TWIN_KINDS.items()]
 
 
 def run_events(loop, events, progress: bool = True) -> list:
@@ -65,6 +134,106 @@ def sweep_record(pairs) -> dict:
         out["mean_lead_measured"] = mean_lead(rows, "lead_measured")
     out["crossed"] = {key[4:]: sum(r[key] is not None for r in rows) for key in rows[0] if key.startswith("t20_")}
     return out
+
+
+def twin_record(twin: Twin, result) -> dict:
+    """One twin's JSON record: its crash event, kind, gap (m), window end and, if aborted, t_abort
+    (s), and each approach's largest P_col over the window."""
+    row = {key: getattr(twin.crash, key) for key in twin.crash.KEYS}
+    row.update(kind=twin.kind, gap=_round(twin.event.gap, 3), window=_round(result.crash_time))
+    if isinstance(twin.event, AbortedCutIn):
+        row["t_abort"] = _round(twin.event.t_abort)
+    row["max_p_col"] = {n: _round(np.max(p), 6) for n, p in result.p_col.items()}
+    return row
+
+
+def first_alarm(result, name: str, threshold: float):
+    """First assessment time (s) of ``result`` with P_col >= ``threshold`` for approach ``name``; None
+    if none; InputError when the run skipped times."""
+    p = result.p_col[name]
+    if np.isnan(p).any():
+        raise InputError(f"p_col: {name} skipped assessment times; run the loop without stop_above")
+    hit = np.flatnonzero(p >= threshold)
+    return float(result.times[hit[0]]) if len(hit) else None
+
+
+def warning_table(crashes, twins, thresholds=THRESHOLDS) -> dict:
+    """Approach -> one row per threshold: warned crash events and their share, the mean warning time
+    over them (s), twins with an alarm and their share (the false-alarm share); ``crashes`` and
+    ``twins`` are LoopResults (module docstring)."""
+    if not crashes or not twins:
+        raise InputError(f"warning_table: needs crash and twin runs, got {len(crashes)} and {len(twins)}")
+    table = {}
+    for name in crashes[0].p_col:
+        rows = []
+        for threshold in thresholds:
+            alarms = [first_alarm(r, name, threshold) for r in crashes]
+            warnings = [r.crash_time - t for r, t in zip(crashes, alarms) if t is not None]
+            false = sum(first_alarm(r, name, threshold) is not None for r in twins)
+            rows.append({"threshold": threshold, "warned": len(warnings),
+                         "warned_share": _round(len(warnings) / len(crashes)),
+                         "mean_warning_time": _round(np.mean(warnings), 3) if warnings else None,
+                         "false_alarms": false, "false_alarm_share": _round(false / len(twins))})
+        table[name] = rows
+    return table
+
+
+def matched_thresholds(table: dict, twins: int, budget: float = FALSE_ALARM_BUDGET) -> dict:
+    """Approach -> the smallest threshold of ``table`` whose twins with an alarm are at most
+    ``budget`` of ``twins``, None if none is."""
+    return {name: min((r["threshold"] for r in rows if r["false_alarms"] / twins <= budget), default=None)
+            for name, rows in table.items()}
+
+
+def matched_leads(crashes, matched: dict) -> dict:
+    """Markov approach -> {"lead": s or None, "events": warned by both} at the ``matched`` thresholds."""
+    out = {}
+    for name, threshold in matched.items():
+        if name == "predicted":
+            continue
+        leads = []
+        if threshold is not None and matched["predicted"] is not None:
+            for r in crashes:
+                ours, theirs = first_alarm(r, "predicted", matched["predicted"]), first_alarm(r, name, threshold)
+                if ours is not None and theirs is not None:
+                    leads.append(theirs - ours)
+        out[name] = {"lead": _round(np.mean(leads), 3) if leads else None, "events": len(leads)}
+    return out
+
+
+def twins_record(pairs, twin_pairs, budget: float = FALSE_ALARM_BUDGET) -> dict:
+    """The twins' part of a sweep record: ``twins`` (rows), ``warning_vs_false_alarm`` (the table),
+    ``false_alarm_budget``, ``matched_threshold`` and ``matched_lead`` (module docstring)."""
+    crashes, twins = [r for _, r in pairs], [r for _, r in twin_pairs]
+    table = warning_table(crashes, twins)
+    matched = matched_thresholds(table, len(twins), budget)
+    return {"twins": [twin_record(t, r) for t, r in twin_pairs], "warning_vs_false_alarm": table,
+            "false_alarm_budget": budget, "matched_threshold": matched, "matched_lead": matched_leads(crashes, matched)}
+
+
+def format_twins(record: dict) -> str:
+    """The printed lines of ``twins_record``: the table, the matched thresholds and leads."""
+    def percent(value):
+        return "n/a" if value is None else f"{value:.0%}"
+
+    table, names = record["warning_vs_false_alarm"], list(record["warning_vs_false_alarm"])
+    kinds = sorted({t["kind"] for t in record["twins"]})
+    lines = [f"  {len(record['twins'])} twins ({', '.join(kinds)}); per approach: mean warning time over the "
+             "warned crashes, share warned, share of twins alarmed (P_col >= threshold)",
+             "  threshold " + "".join(f"{n:>26}" for n in names)]
+    for rows in zip(*table.values()):
+        cells = []
+        for row in rows:
+            when = "  never" if row["mean_warning_time"] is None else f"{row['mean_warning_time']:5.2f} s"
+            cells.append(f"{when} {row['warned_share']:5.0%} {row['false_alarm_share']:5.0%}")
+        lines.append(f"  {rows[0]['threshold']:>9.0%} " + "".join(f"{c:>26}" for c in cells))
+    budget = percent(record["false_alarm_budget"])
+    lines.append(f"  matched threshold (the smallest with at most {budget} of the twins alarmed): "
+                 + ", ".join(f"{n} {percent(t)}" for n, t in record["matched_threshold"].items()))
+    for name, lead in record["matched_lead"].items():
+        text = "n/a" if lead["lead"] is None else f"{lead['lead']:+.2f} s ({lead['events']} events warned by both)"
+        lines.append(f"  lead over {name} at matched thresholds: {text}")
+    return "\n".join(lines)
 
 
 def write_json(path: str, record: dict) -> None:

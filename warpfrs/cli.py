@@ -24,6 +24,7 @@ COMMANDS = {
     "rearend": ("scenarios.cli", "rear-end event: the leader brakes hard (--sweep: gaps x decelerations)"),
     "traffic": ("scenarios.cli", "false alarms: the loop over every ego/neighbour pair of a recording"),
     "calibrate": ("scenarios.cli", "is P_col a probability? ghost egos on recordings: Brier, ECE, reliability"),
+    "assess": ("scenarios.cli", "the risk loop on a recording: P_col of every neighbour of one recorded ego"),
 }
 DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
 
