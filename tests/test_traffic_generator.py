@@ -11,6 +11,7 @@ from predictor.data.highd_format import TRACKS_COLUMNS
 from predictor.data.road_frame import lane_bounds, to_road_frame
 from predictor.data.simulation import recording
 from predictor.data.simulation.road import FastRoad
+from predictor.data.simulation.traffic import EXIT_MARGIN, CarriagewayConfig, CarriagewaySim, QueueHead
 from predictor.data.simulation.vehicles import Driver, HighwayCar
 from warpfrs.cli import main
 
@@ -122,3 +123,37 @@ def test_lane_change_is_smooth_and_human_paced():
     assert abs(y[-1] - 3.75) < 0.05                          # arrived in the target lane
     assert abs(y[int(2.5 * 25)] - (7.5 + 3.75) / 2) < 0.3    # half way at T / 2
     assert 0.6 < np.abs(ay[3:-3]).max() < 1.6                # 5.77 * 3.75 / 25 = 0.87 m/s^2
+
+
+def test_queue_head_fills_the_road_at_equilibrium_gaps():
+    """A congested carriageway starts full: in every lane, bumper-to-bumper gaps of s0 + v T at
+    the head's mean speed, from the exit back to the entry; the head's speed swings per lane."""
+    head = QueueHead(start=570.0, speed=15.0, amplitude=4.0, period=120.0, phases=(0.0, np.pi / 2))
+    config = CarriagewayConfig(lanes=2, length=670.0, flow=0.0, truck_share=0.0, head=head,
+                               car_acceleration=2.5)
+    sim = CarriagewaySim(config, np.random.default_rng(0), 1 / 25)
+    for lane in (0, 1):
+        cars = sorted((v for v in sim.road.vehicles if v.lane_index[2] == lane),
+                      key=lambda v: -v.position[0])
+        assert len(cars) > 20 and all(v.speed == 15.0 and v.COMFORT_ACC_MAX == 2.5 for v in cars)
+        assert cars[0].position[0] + cars[0].LENGTH / 2 < 670.0 - EXIT_MARGIN - 2.5
+        for front, rear in zip(cars[:-1], cars[1:]):
+            gap = front.position[0] - front.LENGTH / 2 - rear.position[0] - rear.LENGTH / 2
+            np.testing.assert_allclose(gap, rear.DISTANCE_WANTED + 15.0 * rear.TIME_WANTED)
+        assert cars[-1].position[0] - cars[-1].LENGTH / 2 >= 0.0
+    assert head.limit(30.0, 0) == pytest.approx(19.0) and head.limit(30.0, 1) == pytest.approx(15.0)
+
+
+def test_congested_regime_is_a_slow_queue_of_cars(tmp_path):
+    assert set(recording.REGIMES) == {"free", "congested"}
+    assert main(["data", "generate", "--out", str(tmp_path), "--minutes", str(MINUTES),
+                 "--seed", "5", "--regime", "congested"]) == 0
+    (rec,) = read_folder(str(tmp_path))
+    assert len(rec.upper_markings) == len(rec.lower_markings) == 6  # 5 lanes per carriageway
+    speeds = []
+    for track in rec.tracks:
+        assert track.vehicle_class == "Car"
+        rt = to_road_frame(track, rec)
+        speeds.append(rt.velocity[:, 0])
+    speeds = np.concatenate(speeds)
+    assert speeds.min() >= -0.05 and speeds.max() < 30.0 and np.median(speeds) < 20.0

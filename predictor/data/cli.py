@@ -20,6 +20,9 @@ def register(sub, command: str, help: str):
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--jobs", type=int, default=1,
                    help="recordings simulated in parallel (default 1)")
+    p.add_argument("--regime", choices=("free", "congested"), default="free",
+                   help="free: highD-like free flow, 2-3 lanes, trucks (default); congested: a "
+                        "morning-peak queue like NGSIM US-101, 5 lanes, cars only")
     p.set_defaults(func=_generate)
 
     p = data_sub.add_parser("extract", help="training samples (NPZ) from highD-format recordings")
@@ -34,8 +37,12 @@ def register(sub, command: str, help: str):
                    help="frames between sample times (default 1: every 25 Hz frame)")
     p.set_defaults(func=_extract)
 
-    p = data_sub.add_parser("stats", help="vehicle and lane-change statistics vs highD's figures")
+    p = data_sub.add_parser(
+        "stats", help="vehicle and lane-change statistics vs highD's figures, or side by side")
     p.add_argument("folders", nargs="+", metavar="DIR", help="folders of NN_tracks.csv, ...")
+    p.add_argument("--compare", nargs="+", action="append", metavar="DIR", default=[],
+                   help="another set of folders: print a table with one column per set "
+                        "(speeds, accelerations, flow, lane changes); repeat for more sets")
     p.set_defaults(func=_stats)
 
     p = data_sub.add_parser(
@@ -67,7 +74,7 @@ def _generate(args) -> int:
         raise InputError(f"--out {args.out} exists and is not a folder")
     from predictor.data.simulation.generate import generate
 
-    results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs)
+    results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs, args.regime)
     vehicles = sum(r["vehicles"] for r in results)
     crashes = sum(r["crashes"] for r in results)
     print(f"wrote {len(results)} recordings ({vehicles} vehicles, {crashes} crashes removed) "
@@ -96,10 +103,15 @@ def _extract(args) -> int:
 
 
 def _stats(args) -> int:
-    """Handler of `warpfrs data stats`: prints the table of ``stats.summarise``."""
-    from predictor.data.stats import format_summary, summarise
+    """Handler of `warpfrs data stats`: the table of ``stats.summarise`` next to highD's figures,
+    or with ``--compare`` one column per set of folders."""
+    from predictor.data.stats import format_comparison, format_summary, label, summarise
 
-    print(format_summary(summarise(args.folders)))
+    if not args.compare:
+        print(format_summary(summarise(args.folders)))
+        return 0
+    sets = [args.folders, *args.compare]
+    print(format_comparison([(label(folders), summarise(folders)) for folders in sets]))
     return 0
 
 

@@ -16,6 +16,7 @@ The changes, all class attributes or overrides in subclasses (the library itself
   Ornstein-Uhlenbeck offset (``WANDER_STD`` m, correlation time ``WANDER_TIME`` s, smoothed)
   driven by noise the caller draws, so keep samples carry small lateral motion, not exact zeros.
 - A finished lane change is followed by ``LANE_CHANGE_REST`` seconds without a new decision.
+- Speeds stop at 0: in a queue IDM alone would roll a vehicle backward behind a stopped leader.
 - IDM: human time gaps and comfortable accelerations, a bumper-to-bumper jam gap (the library
   measures centre to centre and assumes 5 m cars, wrong for 16 m trucks).
 - MOBIL: politeness; safety checks with each driver's own IDM; a keep-right bias (Treiber's
@@ -119,6 +120,7 @@ class HighwayCar(IDMVehicle):
             lane, offset, age = self.reference
             self.reference = (lane, offset, age + dt)
         super().step(dt)
+        self.speed = max(self.speed, 0.0)  # IDM brakes a queued vehicle to a stop, not backwards
 
     def change_lane_policy(self) -> None:
         """The library's MOBIL policy, silent for ``LANE_CHANGE_REST`` s after a lane change."""
