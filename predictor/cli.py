@@ -40,14 +40,16 @@ def cmd_train(args) -> int:
         cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, patience=args.patience,
                           time_limit=args.time_limit, seed=args.seed)
         device = resolve_device(args.device)
-    if args.threads:
+    if args.threads is not None:
+        if args.threads < 1:
+            raise InputError(f"--threads: must be at least 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     arrays = read_samples(args.data)
     data = Batch.from_arrays(arrays, source=args.data)
     if args.val:
         val = Batch.from_arrays(read_samples(args.val), source=args.val)
     else:
-        tr, va = split_by_vehicle(vehicle_groups(arrays), cfg.val_fraction, cfg.seed)
+        tr, va = split_by_vehicle(vehicle_groups(arrays, args.data), cfg.val_fraction, cfg.seed)
         data, val = data[tr], data[va]
         print(f"no --val: holding out {len(val)} samples of {cfg.val_fraction:.0%} of the vehicles")
     overrides = {"variance_rule": args.variance_rule} if args.variance_rule else {}
@@ -101,7 +103,7 @@ def cmd_eval(args) -> int:
 def register(sub, command: str, help: str):
     """Add `warpfrs predictor train | eval`."""
     pred = command_parser(sub, command, help)
-    psub = pred.add_subparsers(dest="predictor_command", required=True)
+    psub = pred.add_subparsers(dest="predictor_command", required=True, metavar="COMMAND")
 
     t = psub.add_parser("train", help="train one model (Adam, lr 1e-3, early stopping) and write a checkpoint")
     t.add_argument("--data", required=True, help="training samples.npz (issue 3's contract)")

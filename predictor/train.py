@@ -62,8 +62,12 @@ def resolve_device(name: str) -> torch.device:
 
 
 def split_by_vehicle(groups: np.ndarray, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (train, val) with about `fraction` of the vehicles (group ids (N,)) in val."""
+    """Indices (train, val) with about `fraction` of the vehicles (group ids (N,)) in val; InputError
+    for fewer than two vehicles (no samples, or none left to train on)."""
     vehicles = np.unique(groups)
+    if len(vehicles) < 2:
+        raise InputError(f"training data: samples of {len(vehicles)} vehicle(s); holding some out for validation "
+                         f"needs at least 2 (or give a validation set)")
     rng = np.random.default_rng(seed)
     held = rng.choice(vehicles, size=max(1, round(fraction * len(vehicles))), replace=False)
     in_val = np.isin(groups, held)

@@ -10,8 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from predictor.constants import HISTORY, STEP
 from scenarios.event import Motion
 from warpfrs.errors import InputError
+
+START = -STEP * (HISTORY - 1)  # s: the event begins with the 2-s history of the first assessment (t = 0)
 
 
 @dataclass(frozen=True)
@@ -74,14 +77,17 @@ class RearEnd:
                       np.stack([-self.decel * braking, zero], axis=1))
 
     def crash_time(self) -> float:
-        """First t with x_lead - x_ego < length (s); InputError when that never happens."""
+        """First t >= START with x_lead - x_ego < length (s); InputError when the cars overlap
+        already at START or never after it."""
         L, ve, vl, d, tb = self.length, self.v_ego, self.v_lead, self.decel, self.t_brake
-        # dx - L as polynomials in tau = t - t_brake (highest power first) on three pieces
-        pieces = [((-np.inf, 0.0), [vl - ve, self.gap - L]),
+        # dx - L as polynomials in tau = t - t_brake (highest power first) on three pieces; the
+        # first starts with the event (a root before START, a leader faster than the ego, is no crash)
+        pieces = [((START - tb, 0.0), [vl - ve, self.gap - L]),
                   ((0.0, vl / d), [-0.5 * d, vl - ve, self.gap - L]),
                   ((vl / d, np.inf), [-ve, self.gap + vl ** 2 / (2 * d) - L])]
-        if self.other(-2.0).position[0, 0] - self.ego(-2.0).position[0, 0] <= L:
-            raise InputError(f"rear-end {self.name}: the cars overlap already at t = -2 s")
+        if self.other(START).position[0, 0] - self.ego(START).position[0, 0] <= L:
+            raise InputError(f"rear-end {self.name}: the leader is not a car length ahead of the ego at "
+                             f"t = {START:g} s (the cars overlap, or the leader is behind)")
         for (lo, hi), poly in pieces:
             roots = np.roots(poly)
             roots = np.sort(roots[np.isreal(roots)].real)

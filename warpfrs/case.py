@@ -2,20 +2,19 @@
 
 Every problem is reported as an `InputError` naming the key, before any kernel runs.
 """
-import json
 from dataclasses import dataclass
 
 import numpy as np
 
 from warpfrs.collision import Vehicle, check_mode
 from warpfrs.constraints import Constraints
-from warpfrs.engine import MAPPINGS
+from warpfrs.engine import MAPPINGS, check_budget, check_dt
 from warpfrs.errors import InputError
 from warpfrs.frs import Result, propagate
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel, PredictedModel
-from warpfrs.values import number, numbers
+from warpfrs.values import integer, number, numbers, read_json
 
 KEYS = {"grid", "inputs", "dt", "steps", "mapping", "constraints", "initial", "model", "vehicle", "ego", "collision"}
 REQUIRED = ("steps", "initial", "model", "ego")
@@ -40,17 +39,8 @@ class Case:
 
     @classmethod
     def load(cls, path: str) -> "Case":
-        """Read and validate a case file."""
-        try:
-            with open(path) as fh:
-                text = fh.read()
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read the case file ({exc.strerror})") from None
-        try:
-            data = json.loads(text, parse_constant=_reject_constant)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"{path}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-        return cls.from_dict(data)
+        """Read (at most 16 MiB of UTF-8 JSON, `warpfrs.values.read_json`) and validate a case file."""
+        return cls.from_dict(read_json(path, "case"))
 
     @classmethod
     def from_dict(cls, data) -> "Case":
@@ -62,20 +52,19 @@ class Case:
         for key in REQUIRED:
             if key not in data:
                 raise InputError(f"{key}: missing")
-        steps = data["steps"]
-        if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
-            raise InputError(f"steps: must be a positive integer, got {steps!r}")
+        steps = integer(data["steps"], "steps")
         mapping = data.get("mapping", "split")
         if mapping not in MAPPINGS:
             raise InputError(f"mapping: unknown mapping {mapping!r}; expected one of {', '.join(MAPPINGS)}")
-        dt = data.get("dt", 0.4)
-        dt = number(dt, "dt", positive=True)
+        dt = number(data.get("dt", 0.4), "dt", positive=True)
         grid = Grid.paper() if data.get("grid") is None else Grid.parse(data["grid"])
         inputs = Inputs.paper() if data.get("inputs") is None else Inputs.parse(data["inputs"])
+        dt = check_dt(grid, inputs, dt)
         constraints = Constraints.parse(data["constraints"]) if "constraints" in data else Constraints()
         initial = Initial.parse(data["initial"])
-        initial.distribution(grid, mapping)  # checks that the initial state lies on the grid
         model = parse_model(data["model"], steps, inputs)
+        check_budget(grid, inputs, steps, joint=isinstance(model, MarkovModel))  # before p0 is allocated
+        initial.distribution(grid, mapping)  # checks that the initial state lies on the grid
         vehicle = _vehicle(data.get("vehicle", {}), "vehicle", allowed={"length", "width"})
         ego_data = data["ego"]
         ego = _vehicle(ego_data, "ego", allowed={"length", "width", "positions"})
@@ -83,7 +72,7 @@ class Case:
             raise InputError("ego.positions: missing")
         positions = numbers(ego_data["positions"], "ego.positions", (steps, 2))
         collision = check_mode(data.get("collision", "product"))
-        return cls(grid, inputs, float(dt), steps, mapping, constraints, initial, model, vehicle, ego, positions,
+        return cls(grid, inputs, dt, steps, mapping, constraints, initial, model, vehicle, ego, positions,
                    collision)
 
     def run(self, device: str = "cpu", kernel: str = "scatter") -> Result:
@@ -109,10 +98,6 @@ def parse_model(value, steps: int, inputs: Inputs):
     if kind is None:
         raise InputError("model.kind: missing")
     raise InputError(f"model.kind: unknown model kind {kind!r}; expected 'predicted' or 'markov'")
-
-
-def _reject_constant(name: str):
-    raise InputError(f"case: {name} is not allowed (numbers must be finite)")
 
 
 def _vehicle(value, key: str, allowed: set) -> Vehicle:

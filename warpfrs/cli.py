@@ -87,12 +87,21 @@ def register(sub, command: str, help: str) -> None:
     p.set_defaults(func=cmd_propagate)
 
 
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line on stderr and exit status 2,
+    `warpfrs COMMAND: <message> (see warpfrs COMMAND --help)`; its subparsers are Parsers too
+    (argparse makes them of the parent's class)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser(argv=None) -> argparse.ArgumentParser:
     """The parser; only the command named in `argv` is imported and fully registered."""
     argv = sys.argv[1:] if argv is None else argv
     wanted = next((a for a in argv if not a.startswith("-")), None)
-    ap = argparse.ArgumentParser(prog="warpfrs", description="Prediction-based collision risk for highway "
-                                 "driving: stochastic forward reachable sets in NVIDIA Warp.")
+    ap = Parser(prog="warpfrs", description="Prediction-based collision risk for highway "
+                "driving: stochastic forward reachable sets in NVIDIA Warp.")
     ap.add_argument("--version", action="version", version=f"warpfrs {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for command, (module, help) in COMMANDS.items():

@@ -1,4 +1,4 @@
-"""Warp start-up and device choice: "auto", "cpu", "cuda", "cuda:N"."""
+"""Warp start-up, device choice ("auto", "cpu", "cuda", "cuda:N") and the memory a device has left."""
 import os
 import sys
 import tempfile
@@ -62,3 +62,25 @@ def resolve_device(name: str = "auto", announce: bool = True) -> str:
     if index >= wp.get_cuda_device_count():
         raise InputError(f"device: {name!r} requested but only {wp.get_cuda_device_count()} CUDA device(s) exist")
     return f"cuda:{index}"
+
+
+def available_memory(device: str = "cpu") -> int:
+    """Bytes a run may still allocate on `device` (a resolved Warp device string): the host's
+    MemAvailable (Linux; elsewhere the free physical pages), or a CUDA device's free memory plus
+    what Warp's memory pool holds for reuse (the driver counts it as used; at most the pool's
+    release threshold, and at most its peak use less its current use)."""
+    if device != "cpu":
+        wp = init_warp()
+        free = wp.get_device(device).free_memory
+        if wp.is_mempool_enabled(device):
+            free += min(wp.get_mempool_release_threshold(device),
+                        wp.get_mempool_used_mem_high(device) - wp.get_mempool_used_mem_current(device))
+        return int(free)
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")

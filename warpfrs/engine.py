@@ -4,13 +4,18 @@
 distribution K steps with the box probabilities of an input model, keeping the exact accounting
 sum(p[k]) + outside[k] = 1 (outside is cumulative; stuck[k] is the mass that could not move in the
 move into step k). `collision` sums the FRS over the cells that overlap the ego's planned boxes.
+
+What a run may ask is checked before anything is allocated: the constructor refuses a dt whose
+moves carry an index beyond float32's whole numbers (`check_dt`), and `check_budget` refuses a
+run that would launch more than `MAX_TRANSFERS` state-input transfers or need more memory than
+the device (and the host) has available.
 """
 import numpy as np
 
 from warpfrs import support
 from warpfrs.collision import Vehicle, half_extents
 from warpfrs.constraints import Constraints
-from warpfrs.device import init_warp
+from warpfrs.device import available_memory, init_warp, resolve_device
 from warpfrs.errors import InputError
 from warpfrs.grid import Grid, Inputs
 from warpfrs.kernels import collision as collision_kernels
@@ -22,6 +27,9 @@ MAPPINGS = ("split", "nearest")
 KERNELS = ("scatter", "gather")
 CHUNK = 1024  # states per partial sum in the deterministic reductions
 BUCKETS = 256  # addresses the scatter kernels spread their outside / stuck atomics over
+FLOAT32_WHOLE = 2 ** 24  # float32 holds every whole number up to here: a farther index loses its cell
+MAX_TRANSFERS = 2e10  # state-input transfers of one run (the paper's grid, K = 5: 1.6e8)
+HOST_BYTES_PER_STATE = 32  # p0 in float64, its float32 copy, the CPU's source list, a normal's product
 
 
 class Engine:
@@ -31,10 +39,11 @@ class Engine:
                  mapping: str = "split", device: str = "cpu"):
         if mapping not in MAPPINGS:
             raise InputError(f"mapping: unknown mapping {mapping!r}; expected one of {', '.join(MAPPINGS)}")
-        dt = number(dt, "dt", positive=True)
+        dt = check_dt(grid, inputs, number(dt, "dt", positive=True))
+        device = resolve_device(device, announce=False)
         self.wp = init_warp()
         self.grid, self.inputs, self.constraints = grid, inputs, constraints
-        self.dt, self.mapping, self.device = float(dt), mapping, device
+        self.dt, self.mapping, self.device = dt, mapping, device
         self.lattice = self._lattice()
         self.tables = {}  # device tables an input model derives from the lattice alone (its last set)
         self._admissible = self._admissible_host = None
@@ -42,6 +51,10 @@ class Engine:
         self._no_box = self.wp.zeros(1, dtype=self.wp.vec4i, device=device)
         self._no_plan = self.wp.zeros((1, 1), dtype=self.wp.vec2, device=device)
         self._no_rows = self.wp.zeros((1, 1), dtype=self.wp.int32, device=device)
+
+    def check_budget(self, steps: int, joint: bool = False) -> None:
+        """`check_budget` for a run of `steps` moves on this engine's lattice and device."""
+        check_budget(self.grid, self.inputs, steps, joint, self.device)
 
     def _lattice(self):
         wp, g, c = self.wp, self.grid, self.constraints
@@ -216,6 +229,54 @@ class Engine:
             self.lattice, marginal, wp.array(many, dtype=wp.vec2, device=self.device),
             wp.vec2(*half_extents(vehicle, ego)), p_step])
         return p_step.numpy().astype(np.float64).reshape(plans.shape[:-1])
+
+
+def check_dt(grid: Grid, inputs: Inputs, dt: float) -> float:
+    """dt, or InputError when one move of dt can carry a fractional index FLOAT32_WHOLE cells or
+    more from the grid (the kernels' float32 index then no longer tells cells apart, and mass is
+    lost from the accounting): on a position axis at the fastest admissible velocity (the
+    velocity axis' outer edge), on a velocity axis at the largest input."""
+    for pos, vel, acc in ((grid.x, grid.vx, inputs.ax), (grid.y, grid.vy, inputs.ay)):
+        speed = max(abs(vel.lo - vel.step / 2), abs(vel.hi + vel.step / 2))
+        for axis, rate in ((pos, speed), (vel, max(abs(acc.lo), abs(acc.hi)))):
+            reach = axis.n + rate * dt / axis.step
+            if not reach < FLOAT32_WHOLE:
+                raise InputError(f"dt: a move of {dt:g} s reaches {reach:.3g} cells along {axis.name}, beyond the "
+                                 f"2^24 where float32 indices lose the cell; use a smaller dt or larger cells")
+    return dt
+
+
+def check_budget(grid: Grid, inputs: Inputs, steps: int, joint: bool = False, device: str = "cpu") -> None:
+    """InputError, before anything is allocated, when a run of `steps` moves would launch more than
+    MAX_TRANSFERS transfers or need more memory than `device` (a resolved Warp device) or the host
+    has available. The message names `steps` when a one-step run fits, else `grid`.
+
+    Bytes: p, (K + 1) x states float32, on the device and (from CUDA) again on the host; the Markov
+    baseline's (`joint`) two joint chains, states x inputs float32 each; the admissibility table
+    and its host copies, 16 bytes per velocity cell and input; HOST_BYTES_PER_STATE on the host."""
+    problem = _over_budget(grid, inputs, steps, joint, device)
+    if problem:
+        key = "steps" if steps > 1 and _over_budget(grid, inputs, 1, joint, device) is None else "grid"
+        raise InputError(f"{key}: {problem}")
+
+
+def _over_budget(grid: Grid, inputs: Inputs, steps: int, joint: bool, device: str):
+    """What a run of `steps` moves exceeds, in words, or None when it fits (see `check_budget`)."""
+    n, n_u = grid.size, inputs.size
+    transfers = n * n_u * steps
+    if transfers > MAX_TRANSFERS:
+        return (f"{n:,} states x {n_u:,} inputs x {float(steps):.6g} steps = {transfers:.3g} transfers; "
+                f"at most {MAX_TRANSFERS:.3g} per run")
+    p = 4 * n * (steps + 1)
+    on_device = p + (8 * n * n_u if joint else 0) + 16 * grid.vx.n * grid.vy.n * n_u
+    host = p + HOST_BYTES_PER_STATE * n
+    needs = {"cpu": on_device + host - p} if device == "cpu" else {device: on_device, "cpu": host}
+    for where, need in needs.items():
+        have = available_memory(where)
+        if need > have:
+            return (f"a run of {steps:,} steps on {n:,} states needs {need / 2**30:.3g} GiB of memory on {where}, "
+                    f"which has {have / 2**30:.3g} GiB available")
+    return None
 
 
 def box_args(wp, box: tuple) -> tuple:

@@ -9,6 +9,7 @@ from warpfrs.engine import Engine
 from warpfrs.errors import InputError
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
+from warpfrs.models import MarkovModel
 from warpfrs.outputs import atomic_write
 from warpfrs.values import integer
 
@@ -59,7 +60,7 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
         steps: K; defaults to the model's number of steps (required for the Markov model).
         grid, inputs, constraints: default to the paper's.
         vehicle, ego: the two boxes (default 4 m x 2 m).
-        device: a Warp device string ("cpu", "cuda:0").
+        device: "cpu", "cuda", "cuda:N" or "auto" (`warpfrs.device.resolve_device`).
         kernel: "scatter" (atomic adds) or "gather" (deterministic).
         engine: reuse an `Engine` (its lattice and device win over the arguments above).
         collision: "product" (the paper's P_col = 1 - prod(1 - P_k)) or "first_hit" (overlapping
@@ -71,6 +72,7 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
                         dt, mapping, device)
     steps = _check_steps(model, steps)
     ego_positions = check_plan(ego_positions, steps)
+    engine.check_budget(steps, joint=isinstance(model, MarkovModel))
     vehicle, ego = vehicle or Vehicle(), ego or Vehicle()
     p0 = initial.distribution(engine.grid, engine.mapping)
     absorb = engine.absorber(ego_positions if collision == "first_hit" else None, vehicle, ego)

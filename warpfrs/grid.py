@@ -4,13 +4,23 @@ An axis is `(lo, hi, step)` with cell centres lo, lo + step, ..., hi. The state 
 (x, y, vx, vy) in the surrounding vehicle's road frame at time t (metres, m/s), flattened with x
 slowest and vy fastest. The inputs are accelerations (ax, ay) in m/s^2; input u owns the box
 [a - step/2, a + step/2] on each axis, and the outermost boxes extend to -inf / +inf.
+
+Sizes are capped where they are built: at most `MAX_CELLS` cells per axis and `MAX_STATES`
+states per grid, and an axis' centres must stay apart in float32, the kernels' precision
+(|lo| and |hi| at most `RESOLUTION` steps from 0). The memory and work of a run are checked by
+`warpfrs.engine.check_budget`.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from warpfrs.errors import InputError
-from warpfrs.values import number
+from warpfrs.values import number, read_json
+
+MAX_CELLS = 100_000          # cells per axis
+MAX_STATES = 100_000_000     # states per grid: 400 MB per step in float32
+RESOLUTION = 2 ** 20         # largest |lo|, |hi| in steps: float32 centres then err by < 1/16 cell
 
 
 @dataclass(frozen=True)
@@ -24,13 +34,17 @@ class Axis:
 
     def __post_init__(self):
         for key in ("lo", "hi", "step"):
-            value = getattr(self, key)
-            number(value, f"{self.name}.{key}")
+            object.__setattr__(self, key, number(getattr(self, key), f"{self.name}.{key}"))
         if self.step <= 0:
             raise InputError(f"{self.name}: step must be > 0, got {self.step}")
         if self.lo > self.hi:
             raise InputError(f"{self.name}: lo {self.lo} > hi {self.hi}")
-        cells = (self.hi - self.lo) / self.step
+        cells = (self.hi - self.lo) / self.step  # inf when hi - lo overflows
+        if not cells < MAX_CELLS:
+            raise InputError(f"{self.name}: (hi - lo) / step = {cells:.6g} cells; at most {MAX_CELLS:,} per axis")
+        if max(abs(self.lo), abs(self.hi)) > RESOLUTION * self.step:
+            raise InputError(f"{self.name}: centres up to {max(abs(self.lo), abs(self.hi)):g} with step {self.step:g} "
+                             f"cannot be told apart in float32 (at most 2^20 steps from 0)")
         if abs(cells - round(cells)) > 1e-6:
             raise InputError(f"{self.name}: (hi - lo) / step = {cells:g} is not a whole number of cells")
 
@@ -65,6 +79,11 @@ class Grid:
     vx: Axis
     vy: Axis
 
+    def __post_init__(self):
+        if self.size > MAX_STATES:
+            raise InputError(f"grid: {' x '.join(map(str, self.shape))} = {self.size:,} states; "
+                             f"at most {MAX_STATES:,}")
+
     @classmethod
     def paper(cls) -> "Grid":
         """The paper's grid: 42 x 9 x 51 x 26 = 501,228 states."""
@@ -85,14 +104,7 @@ class Grid:
     @classmethod
     def load(cls, path: str) -> "Grid":
         """A grid from a JSON file holding the object `parse` takes."""
-        import json
-
-        try:
-            with open(path, encoding="utf-8") as fh:
-                value = json.loads(fh.read(1 << 16))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(f"{path}: not a readable grid file ({exc})") from None
-        return cls.parse(value, "grid")
+        return cls.parse(read_json(path, "grid", 1 << 16, root="grid"), "grid")
 
     def as_dict(self) -> dict:
         """The `parse` form: {"x": [lo, hi, step], ...}."""
@@ -110,7 +122,7 @@ class Grid:
     @property
     def size(self) -> int:
         """Number of states."""
-        return int(np.prod(self.shape))
+        return math.prod(self.shape)
 
 
 @dataclass(frozen=True)

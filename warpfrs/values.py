@@ -1,9 +1,18 @@
-"""What counts as a number in a case file or an API argument, checked in one place.
+"""What counts as a number in a case file or an API argument, and how a JSON file is read,
+checked in one place.
 
 A number is an int or float (Python or NumPy), never a bool or a string, and finite; an array of
 numbers has a numeric dtype (not bool, string or object) and the expected shape. Anything else
-is an `InputError` naming the key, so that `"0.55"`, `true` or 1e400 never turn into values.
+is an `InputError` naming the key, so that `"0.55"`, `true` or 1e400 never turn into values. An
+integer too large for a float (10**400) is not a number either; messages show at most 60
+characters of a value.
+
+A JSON file (`read_json`) is read up to a size limit, must be UTF-8 (a byte-order mark is
+allowed), nest no deeper than Python's parser goes and hold no NaN or Infinity; every failure is
+one `InputError` naming the file, or for a NaN or Infinity the key that holds it.
 """
+import json
+
 import numpy as np
 
 from warpfrs.errors import InputError
@@ -25,14 +34,15 @@ def number(value, key: str, positive: bool = False) -> float:
     """`value` as a float, or InputError naming `key` ("must be a (positive) finite number")."""
     if not is_number(value) or (positive and value <= 0):
         kind = "a positive number" if positive else "a finite number"
-        raise InputError(f"{key}: must be {kind}, got {value!r:.60}")
+        raise InputError(f"{key}: must be {kind}, got {shown(value)}")
     return float(value)
 
 
 def integer(value, key: str, minimum: int = 1) -> int:
-    """`value` as an int >= minimum (Python or NumPy integer, not a bool), or InputError."""
-    if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)) or value < minimum:
-        raise InputError(f"{key}: must be an integer >= {minimum}, got {value!r:.60}")
+    """`value` as an int >= minimum (Python or NumPy integer, not a bool, within float range), or
+    InputError."""
+    if not isinstance(value, (int, np.integer)) or not is_number(value) or value < minimum:
+        raise InputError(f"{key}: must be an integer >= {minimum}, got {shown(value)}")
     return int(value)
 
 
@@ -43,13 +53,66 @@ def numbers(value, key: str, shape: tuple) -> np.ndarray:
     except (TypeError, ValueError, OverflowError):
         arr = None
     if arr is None or arr.dtype.kind not in "iuf":
-        raise InputError(f"{key}: expected numbers of shape {shape_text(shape)}, got {value!r:.60}")
+        raise InputError(f"{key}: expected numbers of shape {shape_text(shape)}, got {shown(value)}")
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         raise InputError(f"{key}: expected shape {shape_text(shape)}, got {list(arr.shape)}")
     arr = arr.astype(np.float64)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{key}: contains NaN or infinity")
     return arr
+
+
+def read_json(path: str, what: str, limit: int = 16 << 20, root: str = ""):
+    """The JSON document in file `path` (a `what` file: "case", "grid"), at most `limit` bytes.
+
+    A NaN or Infinity is reported with the dotted key that holds it, counted from `root` (the
+    document's own key: "" for a case file, whose keys are the top-level names)."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(limit + 1)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the {what} file ({exc.strerror})") from None
+    if len(raw) > limit:
+        raise InputError(f"{path}: the {what} file is larger than {limit / 2**20:g} MiB, the most that is read")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: the {what} file is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                         f"{exc.start})") from None
+    try:
+        value = json.loads(text, parse_constant=_Constant)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise InputError(f"{path}: malformed JSON: nested too deeply") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise InputError(f"{path}: malformed JSON: {str(exc).split(';')[0]}") from None
+    stack = [(root, value)]  # depth first in document order, without recursion (the nesting may be deep)
+    while stack:
+        key, node = stack.pop()
+        if isinstance(node, _Constant):
+            raise InputError(f"{key or what}: {node.name} is not allowed (numbers must be finite)")
+        if isinstance(node, dict):
+            stack.extend((f"{key}.{k}" if key else k, v) for k, v in reversed(node.items()))
+        elif isinstance(node, list):
+            stack.extend((key, v) for v in reversed(node))
+    return value
+
+
+class _Constant:
+    """A NaN, Infinity or -Infinity of a JSON text, held until `read_json` names its key."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+
+def shown(value, width: int = 60) -> str:
+    """`repr(value)` cut to `width` characters ("..." marks a cut), for messages."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int beyond Python's limit on digits in a string
+        return f"an integer of {value.bit_length()} bits"
+    return text if len(text) <= width else text[:width - 3] + "..."
 
 
 def shape_text(shape: tuple) -> str:

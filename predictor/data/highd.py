@@ -4,10 +4,15 @@ Values are kept as in the files (image frame, see ``highd_format``); ``road_fram
 Only the columns used downstream are required; a missing file, a missing column or a value that
 is not a number (or not finite, or not an integer where one is needed, or out of range) raises
 ``InputError`` naming the file, the column and the row (data rows count from 1, the header is
-line 1 of the file).
+line 1 of the file). So does a file that is cut short or damaged: not UTF-8 (a byte-order mark is
+allowed), a last line without a newline, a row whose number of fields differs from the header's,
+a tracks file without data rows, a vehicle of tracksMeta without rows in the tracks file or with
+other first and last frames than its ``initialFrame`` and ``finalFrame``.
 """
 import csv
 import glob
+import io
+import itertools
 import os
 import re
 from dataclasses import dataclass
@@ -20,6 +25,8 @@ from warpfrs.errors import InputError
 TRACKS_USED = ("frame", "id", "x", "y", "xVelocity", "yVelocity", "xAcceleration", "yAcceleration")
 TRACKS_INTEGER = ("frame", "id")
 META_USED = ("id", "width", "height", "class", "drivingDirection")
+META_FRAMES = ("initialFrame", "finalFrame")  # optional: when present, each track must span exactly these
+INTEGER_LIMIT = 2 ** 53  # float64 holds every integer up to here; larger ids would change
 RECORDING_USED = ("id", "frameRate", "upperLaneMarkings", "lowerLaneMarkings")
 
 
@@ -80,11 +87,13 @@ def read_recording(folder: str, number: int) -> Recording:
         if direction not in (UPPER, LOWER):
             raise InputError(f"{meta_path}, row {row_no}, column drivingDirection: "
                              f"{row['drivingDirection']!r} is neither 1 nor 2")
+        span = (tuple(int(_number(meta_path, c, row_no, row[c], integer=True)) for c in META_FRAMES)
+                if all(c in row for c in META_FRAMES) else None)
         meta[vid] = (direction, row["class"],
                      _number(meta_path, "width", row_no, row["width"], positive=True),
-                     _number(meta_path, "height", row_no, row["height"], positive=True))
+                     _number(meta_path, "height", row_no, row["height"], positive=True), span)
     table = _read_numeric(tracks_path, TRACKS_USED)
-    tracks = _split_tracks(tracks_path, table, meta)
+    tracks = _split_tracks(tracks_path, table, meta, meta_path)
     return Recording(int(_number(rec_path, "id", 1, rec["id"], integer=True)), tracks_path,
                      frame_rate, upper, lower, tracks)
 
@@ -94,13 +103,27 @@ def read_folder(folder: str) -> list[Recording]:
     return [read_recording(folder, n) for n in recording_numbers(folder)]
 
 
-def _header(path: str, used) -> list[str]:
-    """The header row of ``path``, checked to contain the ``used`` columns."""
+def _read_text(path: str) -> str:
+    """The text of a CSV file: UTF-8 (a byte-order mark is dropped), ending with a newline (a file
+    cut short ends inside its last line)."""
     if not os.path.isfile(path):
         raise InputError(f"{path}: no such file")
-    with open(path, newline="") as f:
-        header = next(csv.reader(f), [])
-    header = [h.strip() for h in header]
+    with open(path, "rb") as f:
+        raw = f.read()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
+    if text and not text.endswith("\n"):
+        rows = text.count("\n")  # complete lines: the header and rows - 1 data rows
+        where = f"row {rows}" if rows else "the header"
+        raise InputError(f"{path}, {where}: the last line ends without a newline (the file is cut short?)")
+    return text
+
+
+def _header(path: str, line: str, used) -> list[str]:
+    """The header ``line`` of ``path``, checked to contain the ``used`` columns."""
+    header = [h.strip() for h in next(csv.reader([line]))]
     missing = [c for c in used if c not in header]
     if missing:
         raise InputError(f"{path}: missing column {missing[0]!r}")
@@ -109,11 +132,10 @@ def _header(path: str, used) -> list[str]:
 
 def _read_small(path: str, used) -> list[dict]:
     """Rows of a small CSV file (meta data) as dicts of strings."""
-    header = _header(path, used)
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))[1:]
+    text = _read_text(path)
+    header = _header(path, text.partition("\n")[0], used)
     out = []
-    for row_no, row in enumerate(rows, start=1):
+    for row_no, row in enumerate(list(csv.reader(io.StringIO(text)))[1:], start=1):
         if len(row) != len(header):
             raise InputError(f"{path}, row {row_no}: {len(row)} fields, the header has "
                              f"{len(header)}")
@@ -123,48 +145,61 @@ def _read_small(path: str, used) -> list[dict]:
 
 def _read_numeric(path: str, used) -> dict:
     """The ``used`` columns of a large all-numeric CSV file as float64 arrays (fast path: loadtxt;
-    when it fails, a row-by-row scan finds the offending cell for the message)."""
-    header = _header(path, used)
+    when it fails, a row-by-row scan finds the offending cell for the message). Every row must
+    have the header's number of fields, and one row at least."""
+    lines = _read_text(path).split("\n")  # data row i is lines[i]; the last line is empty
+    header = _header(path, lines[0], used)
+    _check_fields(path, lines, len(header))
     cols = [header.index(c) for c in used]
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
+        data = np.loadtxt(lines, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
     except ValueError as exc:
-        _locate_bad_cell(path, header, used)
+        _locate_bad_cell(path, lines, header, used)
         raise InputError(f"{path}: {exc}") from None
     for j, name in enumerate(used):
+        integer = name in TRACKS_INTEGER
         bad = ~np.isfinite(data[:, j])
-        if name in TRACKS_INTEGER:
-            bad |= data[:, j] != np.round(data[:, j])
+        if integer:
+            bad |= (data[:, j] != np.round(data[:, j])) | (np.abs(data[:, j]) > INTEGER_LIMIT)
         if bad.any():
             row_no = int(np.flatnonzero(bad)[0]) + 1
-            kind = "an integer" if name in TRACKS_INTEGER else "a finite number"
-            raise InputError(f"{path}, row {row_no}, column {name}: {data[row_no - 1, j]!r} "
-                             f"is not {kind}")
+            _number(path, name, row_no, next(csv.reader([lines[row_no]]))[header.index(name)], integer=integer)
     return {name: data[:, j] for j, name in enumerate(used)}
 
 
-def _locate_bad_cell(path: str, header: list[str], used) -> None:
-    """Raise ``InputError`` for the first row of ``path`` whose ``used`` cells are not numbers."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        next(reader)
-        for row_no, row in enumerate(reader, start=1):
-            if len(row) != len(header):
-                raise InputError(f"{path}, row {row_no}: {len(row)} fields, the header has "
-                                 f"{len(header)}")
-            for name in used:
-                _number(path, name, row_no, row[header.index(name)])
+def _check_fields(path: str, lines: list[str], fields: int) -> None:
+    """``InputError`` unless the data rows ``lines[1:]`` (blank lines aside) each hold ``fields``
+    comma-separated fields, and one row at least does."""
+    commas = np.fromiter(map(str.count, lines, itertools.repeat(",")), dtype=np.int64, count=len(lines))
+    blank = np.zeros(len(lines), dtype=bool)
+    blank[[i for i in np.flatnonzero(commas == 0) if not lines[i].strip()]] = True
+    bad = np.flatnonzero((commas != fields - 1) & ~blank)
+    bad = bad[bad > 0]  # line 0 is the header
+    if len(bad):
+        raise InputError(f"{path}, row {bad[0]}: {commas[bad[0]] + 1} fields, the header has {fields}")
+    if blank[1:].all():
+        raise InputError(f"{path}: no data rows, only a header")
+
+
+def _locate_bad_cell(path: str, lines: list[str], header: list[str], used) -> None:
+    """Raise ``InputError`` for the first data row of ``lines`` whose ``used`` cells are not numbers."""
+    for row_no, row in enumerate(csv.reader(lines[1:]), start=1):
+        for name in used if row else ():  # blank lines hold no cells
+            _number(path, name, row_no, row[header.index(name)])
 
 
 def _number(path, column, row_no, text, integer=False, positive=False) -> float:
-    """``text`` as a float, or ``InputError`` naming the file, column and row."""
+    """``text`` as a float, or ``InputError`` naming the file, column and row; an integer beyond
+    ``INTEGER_LIMIT`` is refused as given (float64 would change it)."""
     try:
         value = float(text)
     except ValueError:
         raise InputError(f"{path}, row {row_no}, column {column}: {text!r} is not a "
                          f"number") from None
-    if not np.isfinite(value) or (integer and value != round(value)) or (positive and value <= 0):
-        kind = "an integer" if integer else "a positive number" if positive else "a finite number"
+    if (not np.isfinite(value) or (integer and (value != round(value) or abs(value) > INTEGER_LIMIT))
+            or (positive and value <= 0)):
+        kind = ("an integer (of magnitude at most 2^53)" if integer else "a positive number" if positive
+                else "a finite number")
         raise InputError(f"{path}, row {row_no}, column {column}: {text!r} is not {kind}")
     return value
 
@@ -178,8 +213,9 @@ def _markings(path, column, text) -> np.ndarray:
     return values
 
 
-def _split_tracks(path: str, table: dict, meta: dict) -> list[Track]:
-    """Group the tracks table by vehicle (rows sorted by id, then frame)."""
+def _split_tracks(path: str, table: dict, meta: dict, meta_path: str) -> list[Track]:
+    """Group the tracks table by vehicle (rows sorted by id, then frame); every vehicle of
+    tracksMeta must have rows, spanning its initialFrame .. finalFrame where those are given."""
     ids = table["id"].astype(np.int64)
     frames = table["frame"].astype(np.int64)
     order = np.lexsort((frames, ids))
@@ -197,7 +233,10 @@ def _split_tracks(path: str, table: dict, meta: dict) -> list[Track]:
             raise InputError(f"{path}, row {row_no}, column frame: frames of vehicle {vid} are not "
                              f"consecutive")
         rows = order[a:b]
-        direction, cls, length, width = meta[vid]
+        direction, cls, length, width, span = meta[vid]
+        if span is not None and span != (int(frames[a]), int(frames[b - 1])):
+            raise InputError(f"{path}: vehicle {vid} has frames {frames[a]}..{frames[b - 1]}, {meta_path} "
+                             f"says {span[0]}..{span[1]} (a file cut short?)")
         tracks.append(Track(
             id=vid, direction=direction, vehicle_class=cls, length=length, width=width,
             frame=frames[a:b],
@@ -205,4 +244,8 @@ def _split_tracks(path: str, table: dict, meta: dict) -> list[Track]:
             velocity=np.stack([table["xVelocity"][rows], table["yVelocity"][rows]], axis=1),
             acceleration=np.stack([table["xAcceleration"][rows], table["yAcceleration"][rows]],
                                   axis=1)))
+    missing = sorted(set(meta) - {t.id for t in tracks})
+    if missing:
+        named = ", ".join(map(str, missing[:10])) + (f" and {len(missing) - 10} more" if len(missing) > 10 else "")
+        raise InputError(f"{meta_path}: {len(missing)} vehicle(s) without rows in {path}: {named}")
     return tracks

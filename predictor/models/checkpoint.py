@@ -3,7 +3,9 @@
     {"format": FORMAT, "model": "a-lstm", "config": {...}, "state_dict": {...}, "meta": {...}}
 
 Loading rebuilds the model from its config and maps the tensors to the requested device. A file
-that is not such a checkpoint, or whose weights do not fit its config, is an `InputError`.
+that is not such a checkpoint, whose config asks for more than `MAX_PARAMETERS` parameters (checked
+before anything is allocated), or whose weights do not fit its config or are not finite, is an
+`InputError`.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from predictor.models import MODELS
 from warpfrs.errors import InputError
 
 FORMAT = "warpfrs-predictor/1"
+MAX_PARAMETERS = 20_000_000  # the paper's models have about 200,000
 
 
 def config_from_dict(cls, data):
@@ -72,12 +75,22 @@ def load(path: str | os.PathLike, expect: str | None = None, device="cpu") -> tu
         raise InputError(f"{path}: holds a {name} model, expected {expect}")
     cls = MODELS[name]
     try:
-        model = cls(config_from_dict(cls.Config, ckpt.get("config")))
-    except (TypeError, ValueError, AssertionError) as exc:
-        raise InputError(f"{path}: config does not fit {name} ({exc})") from None
+        cfg = config_from_dict(cls.Config, ckpt.get("config"))
+        with torch.device("meta"):  # shapes only: nothing is allocated before the size is checked
+            count = sum(p.numel() for p in cls(cfg).parameters())
+    except (TypeError, ValueError, AssertionError, RuntimeError) as exc:
+        raise InputError(f"{path}: config does not fit {name} ({exc})"[:400]) from None
+    if count > MAX_PARAMETERS:
+        raise InputError(f"{path}: config of {name} asks for {count:,} parameters; at most {MAX_PARAMETERS:,} "
+                         f"are loaded")
+    model = cls(cfg)
+    state = ckpt.get("state_dict") or {}
     try:
-        model.load_state_dict(ckpt.get("state_dict") or {})
-    except RuntimeError as exc:
+        model.load_state_dict(state)
+    except (RuntimeError, TypeError) as exc:
         first = str(exc).splitlines()[:2]
         raise InputError(f"{path}: weights do not match the {name} config ({' '.join(first)})"[:400]) from None
+    bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        raise InputError(f"{path}: weights contain NaN or infinity ({bad[0]})")
     return model.to(device).eval(), ckpt.get("meta", {})

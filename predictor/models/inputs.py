@@ -10,6 +10,8 @@ Neighbours sit on Deo & Trivedi's 13 x 3 grid (13 cells along x, 3 lanes: left, 
 from __future__ import annotations
 
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, fields, replace
 from typing import Mapping
 
@@ -99,26 +101,47 @@ class Batch:
                   "can_left": (n,), "can_right": (n,), "lane_dev": (n,), "fut": (n, HORIZON, 2), "label": (n,)}
         out = {}
         for key in wanted:
-            a = np.asarray(arrays[ARRAYS[key]])
+            a = numeric(arrays[ARRAYS[key]], ARRAYS[key], source)
             if a.shape != expect[key]:
                 raise InputError(f"{source}: array {ARRAYS[key]} has shape {a.shape}, expected {expect[key]}")
             if key == "nbrs_mask":
                 out[key] = torch.from_numpy(a.astype(bool))
             elif key == "label":
+                a = whole(a, "label", source)
                 if n and (a.min() < 0 or a.max() > 2):
                     raise InputError(f"{source}: array label must hold 0 (keep), 1 (left), 2 (right)")
-                out[key] = torch.from_numpy(a.astype(np.int64))
+                out[key] = torch.from_numpy(a)
             else:
-                if not np.isfinite(a).all():
-                    raise InputError(f"{source}: array {ARRAYS[key]} holds NaN or infinity")
                 out[key] = torch.from_numpy(a.astype(np.float32))
         if NBRS_VALID in arrays:
-            valid = np.asarray(arrays[NBRS_VALID])
+            valid = numeric(arrays[NBRS_VALID], NBRS_VALID, source)
             if valid.shape != expect["nbrs"][:-1]:
                 raise InputError(f"{source}: array {NBRS_VALID} has shape {valid.shape}, "
                                  f"expected {expect['nbrs'][:-1]}")
             out["nbrs_mask"] &= torch.from_numpy(valid.astype(bool).all(-1))
         return cls(**out)
+
+
+def numeric(value, name: str, source: str = "samples") -> np.ndarray:
+    """Array `name` as a NumPy array of booleans or finite numbers, or InputError."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "biuf":
+        raise InputError(f"{source}: array {name} has dtype {a.dtype}, expected numbers")
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise InputError(f"{source}: array {name} holds NaN or infinity")
+    return a
+
+
+def whole(a: np.ndarray, name: str, source: str = "samples") -> np.ndarray:
+    """A numeric array (`numeric`) as int64, or InputError when a value is not a whole number (a
+    fractional label or id is never truncated) or lies beyond 2^53 (where float64 holds no exact integer)."""
+    if a.dtype.kind == "f":
+        bad = (a != np.round(a)) | (np.abs(a) > 2.0 ** 53)
+        if bad.any():
+            raise InputError(f"{source}: array {name} must hold whole numbers, found {float(a[bad][0])!r}")
+    if a.dtype.kind == "u" and a.size and a.max() > np.iinfo(np.int64).max:
+        raise InputError(f"{source}: array {name} holds {a.max()}, beyond the int64 range")
+    return a.astype(np.int64)
 
 
 def read_samples(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -129,16 +152,16 @@ def read_samples(path: str | os.PathLike) -> dict[str, np.ndarray]:
     try:
         with np.load(path) as npz:
             return {name: npz[name] for name in npz.files}
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:  # damaged or cut short
+        raise InputError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from None
 
 
-def vehicle_groups(arrays: Mapping[str, np.ndarray]) -> np.ndarray:
+def vehicle_groups(arrays: Mapping[str, np.ndarray], source: str = "samples") -> np.ndarray:
     """(N,) int: one id per vehicle (recording, vehicle_id); every sample its own when the ids are absent."""
     n = len(arrays[ARRAYS["hist"]])
     if not all(k in arrays for k in VEHICLE_KEYS):
         return np.arange(n)
-    keys = np.stack([np.asarray(arrays[k]).astype(np.int64) for k in VEHICLE_KEYS], axis=1)  # (N, 2)
+    keys = np.stack([whole(numeric(arrays[k], k, source), k, source) for k in VEHICLE_KEYS], axis=1)  # (N, 2)
     return np.unique(keys, axis=0, return_inverse=True)[1].reshape(n)
 
 
