@@ -4,10 +4,11 @@ Rows: each FRS step (1..K) from a known initial state, launched over its support
 step (all 501,228 states carry mass, whole-grid launch), for the engine's scatter and gather
 kernels; the K-step FRS plus collision as the engine runs it, for both kernels; the real-time path
 (`RealtimeFRS`) with each of its step kernels, and many vehicles in one batched call; the Markov
-baseline; the first launch in a fresh process with an empty kernel cache (compile) and with a warm
-one. Peers: the same step as sparse matrix-vector products, scipy CSR (matrix built beforehand,
-not timed) and torch CSR with the values rebuilt from q on each call (CPU, and CUDA when there),
-and the paper-literal step (the box integral in every transfer thread). Needs only warp and
+baseline, by the engine and by its real-time path (`RealtimeMarkov`, one vehicle and a batch); the
+first launch in a fresh process with an empty kernel cache (compile) and with a warm one. Peers:
+the same step as sparse matrix-vector products, scipy CSR (matrix built beforehand, not timed) and
+torch CSR with the values rebuilt from q on each call (CPU, and CUDA when there), and the
+paper-literal step (the box integral in every transfer thread). Needs only warp and
 numpy; a peer whose package is missing is skipped. The set-up (mixture, ego plan, fleet, timing)
 is shared with the scripts beside this module.
 """
@@ -29,6 +30,7 @@ from warpfrs.device import init_warp, resolve_device
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
+from warpfrs.markov_realtime import RealtimeMarkov
 from warpfrs.models import MarkovModel, PredictedModel
 from warpfrs.outputs import atomic_write
 from warpfrs.realtime import RealtimeFRS, kernels
@@ -70,6 +72,18 @@ def timed(fn, repeat: int, sync) -> list:
         sync()
         times.append((time.perf_counter() - start) * 1e3)
     return times
+
+
+def markov_realtime(engine: Engine, steps: int, count: int, repeat: int, sync) -> dict:
+    """Call and graph-replay times (ms) of the Markov baseline's real-time path for the first
+    `count` vehicles of the fleet in one call, each started on the zero-acceleration input cell
+    (Althoff's default) against the bench's ego plan."""
+    states, plans = fleet_states(engine.grid, count), [ego_plan(steps, engine.dt)] * count
+    markov = RealtimeMarkov(engine, steps, batch=count)
+    call = lambda: markov.assess([(0.0, 0.0)] * count, states, plans)  # noqa: E731
+    call()  # compiles, and on CUDA captures the graph
+    return {"vehicles": count, "call_ms": statistics.median(timed(call, repeat, sync)),
+            "replay_ms": statistics.median(timed(markov.replay, repeat, sync))}
 
 
 def first_launch(device: str, cache_dir: str) -> float:
@@ -249,6 +263,10 @@ def run_bench(args) -> int:
     markov_frs()
     results["markov"] = {"frs_ms": statistics.median(timed(markov_frs, repeat, sync))}
     print(f"  markov: {results['markov']['frs_ms']:.2f} ms for {steps} steps + collision", flush=True)
+    results["markov_realtime"] = {"one": markov_realtime(engine, steps, 1, max(repeat, 20), sync),
+                                  "batch": markov_realtime(engine, steps, args.vehicles, max(repeat, 5), sync)}
+    print(f"  markov, real-time path: {results['markov_realtime']['one']['call_ms']:.3f} ms one vehicle, "
+          f"{results['markov_realtime']['batch']['call_ms']:.3f} ms {args.vehicles} vehicles", flush=True)
     t = transition_triplets(engine)
     nvel = grid.vx.n * grid.vy.n
     q0 = q.numpy()[0]
@@ -357,6 +375,12 @@ def print_table(r: dict) -> None:
           f"for {steps} steps + collision each, {b['replay_ms']:.3f} ms of it replaying the device work")
     print(f"markov baseline (joint state x input chain, scatter): {r['markov']['frs_ms']:.3f} ms for "
           f"{steps} steps + collision")
+    one, batch = r["markov_realtime"]["one"], r["markov_realtime"]["batch"]
+    print(f"markov baseline, real-time path (regions only, CUDA graph on GPUs): one vehicle {one['call_ms']:.3f} ms "
+          f"({one['replay_ms']:.3f} ms replaying the device work); {batch['vehicles']} vehicles in one call "
+          f"{batch['call_ms']:.3f} ms ({batch['replay_ms']:.3f} ms replaying), "
+          f"{r['markov']['frs_ms'] * batch['vehicles'] / batch['call_ms']:.1f}x the assessments per second of the "
+          f"engine path")
     best = min([r["scatter"]["frs_ms"], r["gather"]["frs_ms"]]
                + [r["realtime"][kernel]["frs_ms"] for kernel in kernels(r["device"])])
     lit = r["literal"]

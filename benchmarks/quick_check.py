@@ -1,6 +1,7 @@
 """The bench's headline rows in under a minute of GPU time: the first launch in a fresh process
 (empty and warm kernel cache), the real-time call for one vehicle and for a batch (call and
-graph replay), and the torch CSR peer (values rebuilt each step), all in one process.
+graph replay), the torch CSR peer (values rebuilt each step), and the Markov baseline by the
+engine and by its real-time path (one vehicle and a batch), all in one process.
 
     python benchmarks/quick_check.py [--device cuda:0] [--vehicles 64] [--repeat 50]
 """
@@ -13,18 +14,23 @@ from pathlib import Path
 
 import numpy as np
 
+from warpfrs.collision import Vehicle
 from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
+from warpfrs.initial import Initial
+from warpfrs.models import MarkovModel
 from warpfrs.realtime import RealtimeFRS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
 from benchmarks.bench import (  # noqa: E402
+    INITIAL_STATE,
     bench_model,
     ego_plan,
     first_launch,
     fleet_states,
+    markov_realtime,
     time_torch_peer,
     timed,
     transition_triplets,
@@ -59,6 +65,18 @@ def main() -> None:
     out["torch_csr_step_ms"], _ = time_torch_peer(transition_triplets(engine), engine, q0, x / x.sum(),
                                                   "cuda" if device.startswith("cuda") else "cpu", args.repeat)
     out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out["one"]["call_ms"]
+    p0 = Initial(state=INITIAL_STATE).distribution(engine.grid, "split")
+
+    def engine_markov():  # the bench's "markov" row: the engine path, one vehicle
+        p = MarkovModel(accel=(0.0, 0.0)).run(engine, p0, 5, "scatter")[0]
+        engine.collision(engine.position_marginal(p), Vehicle(), Vehicle(), ego)
+
+    engine_markov()
+    out["markov"] = {"engine_ms": statistics.median(timed(engine_markov, min(args.repeat, 10), sync)),
+                     "one": markov_realtime(engine, 5, 1, args.repeat, sync),
+                     "batch": markov_realtime(engine, 5, args.vehicles, args.repeat, sync)}
+    out["markov"]["ratio_assessments_per_s_batch_to_engine"] = (
+        out["markov"]["engine_ms"] * args.vehicles / out["markov"]["batch"]["call_ms"])
     print(json.dumps(out, indent=1))
 
 

@@ -25,7 +25,8 @@ with the engine's exact boxes, so the answer never depends on the shortcut.
 """
 import numpy as np
 
-from warpfrs import support
+from warpfrs.batching import Packed as _Packed
+from warpfrs.batching import Plans as _Plans
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.errors import InputError
@@ -41,7 +42,6 @@ KERNELS = ("factored", "scatter", "auto")
 RUN_ONE, RUN_MANY = 1, 4  # cells per thread of the factored step, one vehicle / a batch (measured on an H100)
 SCATTER_ONE, SCATTER_MANY = 2, 1  # first moves that the factored kernel leaves to atomics on CUDA (measured on an H100)
 AUTO_SCATTER_US, AUTO_FACTORED_US = 4.9, 0.17  # CPU cost per state with mass / per region cell (see `_factored_now`)
-CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
 # a mid region's x and vx come from the source region, its y and vy from the target region
 _LATERAL = np.array([0, 1, 0, 1], dtype=bool)
 
@@ -429,71 +429,3 @@ class RealtimeFRS:
             wp.launch(step_kernels.scatter, dim=(self._sizes("cells", k), e.inputs.size), device=e.device,
                       inputs=[e.lattice, self.p, q, z, self.outside, self.stuck, k, self._sources(k), self._absorb,
                               self.hit])
-
-
-class _Packed:
-    """Named arrays of several dtypes packed in one host buffer (pinned for CUDA) and one device
-    buffer: `host` aliases the first for numpy, `staged` for the kernels (on CUDA the device reads
-    pinned memory directly), `views` the second. The first launch of a call copies the buffer's
-    `words` (staged, device) over, so that staging takes no copy of its own."""
-
-    ALIGN = 16  # bytes
-
-    def __init__(self, wp, device: str, fields: dict):
-        layout, total = {}, 0
-        for name, (dtype, shape) in fields.items():
-            layout[name] = total
-            total += -(-int(np.prod(shape)) * wp.types.type_size_in_bytes(dtype) // self.ALIGN) * self.ALIGN
-        self.device_buffer = wp.zeros(total, dtype=wp.uint8, device=device)
-        self.host_buffer = wp.zeros(total, dtype=wp.uint8, device="cpu", pinned=device != "cpu")
-        raw = self.host_buffer.numpy()
-        self.words = tuple(wp.array(ptr=buffer.ptr, shape=(total // 4,), dtype=wp.int32, device=device)
-                           for buffer in (self.host_buffer, self.device_buffer))
-        self.host, self.staged, self.views = {}, {}, {}
-        for name, (dtype, shape) in fields.items():
-            vector = wp.types.type_is_vector(dtype)
-            host_shape = shape + ((dtype._length_,) if vector else ())
-            item = np.dtype(wp.dtype_to_numpy(dtype._wp_scalar_type_ if vector else dtype))
-            size = int(np.prod(host_shape)) * item.itemsize
-            self.host[name] = raw[layout[name]:layout[name] + size].view(item).reshape(host_shape)
-            for views, buffer in ((self.staged, self.host_buffer), (self.views, self.device_buffer)):
-                views[name] = wp.array(ptr=buffer.ptr + layout[name], shape=shape, dtype=dtype, device=device)
-
-
-class _Plans:
-    """The sheared regions (`support.sheared`) of steps 0..K per initial box, computed once per
-    box and kept in row tables, so that a call gathers its vehicles' plans with one index each."""
-
-    def __init__(self, engine: Engine, stuck_cells: list):
-        self.engine, self.stuck_cells = engine, stuck_cells
-        self.rows = {}  # initial box (8 int32 as bytes) -> row of the tables
-        self.tables = None  # lo, n (rows, K + 1, 4), x_start (rows, K + 1, nvx), y_start, foreseen (rows, K)
-
-    def get(self, first: np.ndarray) -> tuple:
-        """lo, n, x_start, y_start and foreseen (whether each step allowed for stuck cells) of the
-        vehicles with initial boxes `first` (count, 8: lo, hi)."""
-        keys = [row.tobytes() for row in first.astype(np.int32)]
-        missing = {}  # key -> its first vehicle
-        for i, key in enumerate(keys):
-            if key not in self.rows:
-                missing.setdefault(key, i)
-        if missing:
-            self._add(first[list(missing.values())], list(missing))
-        rows = [self.rows[key] for key in keys]
-        return tuple(table[rows] for table in self.tables)
-
-    def _add(self, first: np.ndarray, keys: list) -> None:
-        e = self.engine
-        steps = support.sheared(e.grid, e.inputs, e.dt, (first[:, :4], first[:, 4:]), self.stuck_cells)
-        new = [np.stack([step[i] for step in steps], axis=1).astype(np.int32) for i in range(4)]
-        new.append(np.stack([step[4] for step in steps[:-1]], axis=1))
-        if self.tables is None or len(self.rows) + len(keys) > CACHED_PLANS:
-            self.rows, self.tables = {}, [part[:0] for part in new]
-        start, end = len(self.rows), len(self.rows) + len(keys)
-        if end > len(self.tables[0]):  # grow the tables by doubling
-            size = max(2 * len(self.tables[0]), end, 64)
-            self.tables = [np.concatenate([table[:start], np.empty((size - start,) + table.shape[1:], table.dtype)])
-                           for table in self.tables]
-        for table, part in zip(self.tables, new):
-            table[start:end] = part
-        self.rows.update((key, start + i) for i, key in enumerate(keys))

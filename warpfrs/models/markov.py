@@ -5,7 +5,7 @@ measured acceleration, and each move first mixes the inputs of every state with 
 1 / ((i - j)^2 + gamma) on each input axis (normalised over the admissible inputs, weighted by a
 free-driving priority), then moves every (state, input) pair by the engine's transitions,
 keeping its input (`kernels/markov.py`). The FRS is the state marginal; `q` the input marginal
-after each mix.
+after each mix. `markov_realtime.RealtimeMarkov` runs the same chain for many vehicles per call.
 """
 from dataclasses import dataclass
 from typing import Optional
@@ -65,9 +65,7 @@ class MarkovModel:
 
     def initial_input(self, inputs: Inputs) -> int:
         """Flat index of the input cell nearest to the measured acceleration."""
-        a = int(np.clip(np.floor((self.accel[0] - inputs.ax.lo) / inputs.ax.step + 0.5), 0, inputs.ax.n - 1))
-        b = int(np.clip(np.floor((self.accel[1] - inputs.ay.lo) / inputs.ay.step + 0.5), 0, inputs.ay.n - 1))
-        return a * inputs.ay.n + b
+        return int(initial_inputs(inputs, [self.accel])[0])
 
     def run(self, engine, p0: np.ndarray, steps: int, kernel: str, absorb=None):
         """Propagate the joint chain (absorb: `Engine.absorber`, None for the product mode)."""
@@ -77,20 +75,33 @@ class MarkovModel:
                                self.gamma, steps, absorb or engine.absorber())
 
 
+def initial_inputs(inputs: Inputs, accels) -> np.ndarray:
+    """Flat indices (B,) of the input cells nearest to measured accelerations (B, 2) (m/s^2),
+    clamped to the input grid."""
+    accels = np.asarray(accels, dtype=np.float64).reshape(-1, 2)
+    index = [np.clip(np.floor((accels[:, i] - axis.lo) / axis.step + 0.5), 0, axis.n - 1).astype(int)
+             for i, axis in enumerate((inputs.ax, inputs.ay))]
+    return index[0] * inputs.ay.n + index[1]
+
 
 def mixing_tables(engine, prio: np.ndarray, gamma: float) -> tuple:
-    """(priorities, mixing normaliser N (velocity cells, n_u), stuck velocity cells (nvx, nvy))
-    on the engine's device; they depend on the lattice, gamma and the priorities only, so the
-    engine keeps the last set (`Engine.tables`)."""
-    wp, dev, g = engine.wp, engine.device, engine.grid
+    """(mixing normaliser N (n_u, velocity cells), the chosen inputs adm_v(u) prio(u) (n_u,
+    velocity cells), the one-axis rule by index distance, stuck velocity cells (nvx, nvy) bool) on
+    the engine's device; they depend on the lattice, gamma and the priorities only, so the engine
+    keeps the last set (`Engine.tables`)."""
+    wp, dev, g, inputs = engine.wp, engine.device, engine.grid, engine.inputs
     key = ("markov mixing", float(gamma), prio.astype(np.float32).tobytes())
     if key not in engine.tables:
-        n_u, nvx, nvy = engine.inputs.size, g.vx.n, g.vy.n
+        n_u, nvx, nvy = inputs.size, g.vx.n, g.vy.n
         prio_w = wp.array(prio.astype(np.float32), dtype=wp.float32, device=dev)
-        norm = wp.zeros((nvx * nvy, n_u), dtype=wp.float32, device=dev)
+        norm = wp.zeros((n_u, nvx * nvy), dtype=wp.float32, device=dev)
         wp.launch(kernels.mixing_normaliser, dim=(nvx, nvy, n_u), inputs=[engine.lattice, prio_w, float(gamma), norm],
                   device=dev)
-        engine.tables = {key: (prio_w, norm, norm.numpy()[:, 0].reshape(nvx, nvy) <= 0)}
+        chosen = (engine.admissible_table() * prio.astype(np.float32)).reshape(nvx * nvy, n_u).T
+        d = np.arange(max(inputs.shape), dtype=np.float32)
+        engine.tables = {key: (norm, wp.array(np.ascontiguousarray(chosen), dtype=wp.float32, device=dev),
+                               wp.array(np.float32(1) / (d * d + np.float32(gamma)), dtype=wp.float32, device=dev),
+                               norm.numpy()[0].reshape(nvx, nvy) <= 0)}
     return engine.tables[key]
 
 
@@ -110,9 +121,9 @@ def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: fl
     wp.launch(staging.place, dim=len(cells), device=dev, inputs=[
         joint, wp.array((cells * n_u + u0).astype(np.int32), dtype=wp.int32, device=dev),
         wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev), *unused])
-    mixed = wp.empty(n * n_u, dtype=wp.float32, device=dev)
     joint_next = wp.empty(n * n_u, dtype=wp.float32, device=dev)
-    prio_w, norm, stuck_cells = mixing_tables(engine, prio, gamma)
+    norm, chosen, aff, stuck_cells = mixing_tables(engine, prio, gamma)
+    mix_states, _ = kernels.specialised(*engine.inputs.shape)
     p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
     outside = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
     stuck = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
@@ -126,21 +137,16 @@ def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: fl
               device=dev)
     for k in range(steps):
         sources, count = engine.sources(p[k].reshape((1, n)), [box[k]])
-        dim = (count, n_u)
-        # joint_next is free until the move: it holds the half-mixed values meanwhile
-        wp.launch(kernels.mix_ay, dim=dim, inputs=[L, joint, p[k], norm, float(gamma), joint_next, sources],
-                  device=dev)
-        wp.launch(kernels.mix_ax, dim=dim, device=dev,
-                  inputs=[L, joint, p[k], norm, prio_w, float(gamma), joint_next, mixed, sources])
+        wp.launch(mix_states, dim=count, inputs=[L, joint, p[k], norm, chosen, aff, sources], device=dev)
         chunks = (count + CHUNK - 1) // CHUNK
         wp.launch(kernels.input_marginal, dim=(chunks, n_u), device=dev,
-                  inputs=[L, mixed, n_u, CHUNK, count, sources, partial])
+                  inputs=[L, joint, n_u, CHUNK, count, sources, partial])
         q[k] = partial.numpy()[:chunks].sum(axis=0)
         next_lo, next_size = box_args(wp, box[k + 1])
         wp.launch(kernels.clear_box, dim=support.box_size(box[k + 1]),
                   inputs=[joint_next, n_u, L, next_lo, next_size], device=dev)
-        wp.launch(kernels.move, dim=dim, device=dev,
-                  inputs=[L, mixed, norm, n_u, joint_next, outside, stuck, k + 1, sources, absorb, hit])
+        wp.launch(kernels.move, dim=(count, n_u), device=dev,
+                  inputs=[L, joint, norm, n_u, joint_next, outside, stuck, k + 1, sources, absorb, hit])
         joint, joint_next = joint_next, joint
         wp.launch(kernels.state_marginal, dim=support.box_size(box[k + 1]), device=dev,
                   inputs=[L, joint, n_u, p[k + 1], next_lo, next_size])
