@@ -108,8 +108,9 @@ def admissible_mass(grid, inputs, constraints, dt, q_k):
     return (_admissibility(grid, inputs, constraints, dt) * q_k.ravel()[:, None]).sum(axis=0)
 
 
-def step(grid, inputs, constraints, dt, mapping, p, q_k):
-    """One move of the predicted model. Returns (p_next (N,), outside_share, stuck_mass)."""
+def step(grid, inputs, constraints, dt, mapping, p, q_k, drift=(0.0, 0.0)):
+    """One move of the predicted model in a grid frame moving at `drift` (m/s). Returns
+    (p_next (N,), outside_share, stuck_mass)."""
     x, y, vx, vy = states(grid)
     accel = _accelerations(inputs)
     qf = q_k.ravel()
@@ -124,8 +125,8 @@ def step(grid, inputs, constraints, dt, mapping, p, q_k):
     for u, (a, b) in enumerate(accel):
         share = np.where(adm[u] & ~frozen, p * qf[u] / np.where(frozen, 1.0, z), 0.0)
         vx2, vy2 = vx + a * dt, vy + b * dt
-        px = _targets(grid.x, x + (vx + vx2) * dt / 2, mapping, False)
-        py = _targets(grid.y, y + (vy + vy2) * dt / 2, mapping, False)
+        px = _targets(grid.x, x + ((vx + vx2) / 2 - drift[0]) * dt, mapping, False)
+        py = _targets(grid.y, y + ((vy + vy2) / 2 - drift[1]) * dt, mapping, False)
         pa = _targets(grid.vx, vx2, mapping, True)
         pb = _targets(grid.vy, vy2, mapping, True)
         for jx, wx in px:
@@ -147,16 +148,17 @@ def overlapping(grid, ego_xy, half) -> np.ndarray:
     return (np.abs(x - ego_xy[0]) < half[0]) & (np.abs(y - ego_xy[1]) < half[1])
 
 
-def propagate(grid, inputs, constraints, dt, mapping, p0, q, absorb=None):
+def propagate(grid, inputs, constraints, dt, mapping, p0, q, absorb=None, drift=(0.0, 0.0)):
     """p (K+1, N), cumulative outside (K+1,), stuck (K+1,) and cumulative hit (K+1,) for box
     probabilities q (K, n_ax, n_ay). absorb: None (the product mode) or (ego positions (K, 2),
-    half extents (2,)) for the first-hit mode: after each move the overlapping mass moves to hit."""
+    half extents (2,)) for the first-hit mode: after each move the overlapping mass moves to hit
+    (the ego positions as the grid frame sees them); drift: the grid frame's velocity (m/s)."""
     K = q.shape[0]
     p = np.zeros((K + 1, grid.size))
     p[0] = p0.ravel()
     outside, stuck, hit = np.zeros(K + 1), np.zeros(K + 1), np.zeros(K + 1)
     for k in range(K):
-        p[k + 1], out, stuck[k + 1] = step(grid, inputs, constraints, dt, mapping, p[k], q[k])
+        p[k + 1], out, stuck[k + 1] = step(grid, inputs, constraints, dt, mapping, p[k], q[k], drift)
         outside[k + 1] = outside[k] + out
         hit[k + 1] = hit[k]
         if absorb is not None:
@@ -207,10 +209,11 @@ def discontinuity_margin(grid, inputs, constraints, dt, mapping, p):
     return float(min(np.min(m) for m in margins))
 
 
-def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma, steps, absorb=None):
+def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma, steps, absorb=None,
+                     drift=(0.0, 0.0)):
     """The Markov baseline as a float64 joint chain p (N, U). Returns (state marginal (K+1, N),
     cumulative outside (K+1,), stuck (K+1,), input marginal after mixing (K, U), cumulative hit
-    (K+1,)); absorb as in `propagate`."""
+    (K+1,)); absorb and drift as in `propagate`."""
     n_ay = inputs.ay.n
     U = inputs.size
     a_idx, b_idx = np.arange(U) // n_ay, np.arange(U) % n_ay
@@ -241,7 +244,7 @@ def markov_propagate(grid, inputs, constraints, dt, mapping, p0, u0, prio, gamma
             one_hot = np.zeros(inputs.shape)
             one_hot.ravel()[u] = 1.0
             moved, leaked, _ = step(grid, inputs, constraints, dt, mapping, np.where(frozen, 0.0, mixed[:, u]),
-                                    one_hot)
+                                    one_hot, drift)
             # `step` renormalises over admissible inputs; with a one-hot q that is exactly the move
             # under u for states where u is admissible, and mixing gave the others no mass on u.
             nxt[:, u] += moved

@@ -93,6 +93,15 @@ def test_batch_matches_one_vehicle_at_a_time(device, form):
         np.testing.assert_allclose(got[b], expected, atol=2e-6)
 
 
+def two_vehicles(engine):
+    """The kernels' per-vehicle argument for two vehicles in the road frame, nothing absorbed."""
+    wp, g, A = engine.wp, engine.grid, engine.absorber()
+    A.drift = wp.zeros(2, dtype=wp.vec2, device=engine.device)
+    A.frame = wp.array([[g.vx.n, g.vy.n]] * 2, dtype=wp.vec2i, device=engine.device)
+    A.half = wp.array([[4.0, 2.0]] * 2, dtype=wp.vec2, device=engine.device)
+    return A
+
+
 def test_scatter_over_boxes_of_several_vehicles(device):
     """The box form of the scatter launch (what CUDA runs), here on every device: two vehicles'
     boxes in one launch of more threads than they need give each vehicle's own step."""
@@ -122,7 +131,7 @@ def test_scatter_over_boxes_of_several_vehicles(device):
     no_rows = wp.zeros((1, 1), dtype=wp.int32, device=device)
     S.sheared, S.x_start, S.y_start = 0, no_rows, no_rows
     wp.launch(step_kernels.scatter, dim=(sum(counts) + 37, n_u), device=device,
-              inputs=[engine.lattice, pw, q, z, acc, acc, 0, S, engine.absorber(), acc])
+              inputs=[engine.lattice, pw, q, z, acc, acc, 0, S, two_vehicles(engine), acc])
     for b in range(2):
         expected, _, _, _ = engine.run(q[b], p[b, 0].reshape(grid.shape), "scatter")
         np.testing.assert_allclose(pw.numpy()[b, 1], expected.numpy()[1], atol=1e-7)

@@ -1,10 +1,11 @@
 """What the batched real-time paths share (`realtime.RealtimeFRS`, `markov_realtime.RealtimeMarkov`):
-one packed staging buffer for a call's inputs, and the launch regions of each vehicle's steps
-planned once per initial box."""
+one packed staging buffer for a call's inputs, the launch regions of each vehicle's steps planned
+once per initial box and frame, and the tables of where each velocity cell gets its mass from."""
 import numpy as np
 
 from warpfrs import support
 from warpfrs.engine import Engine
+from warpfrs.errors import InputError
 
 CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
 
@@ -44,12 +45,13 @@ class Plans:
 
     def __init__(self, engine: Engine, stuck_cells: list):
         self.engine, self.stuck_cells = engine, stuck_cells
-        self.rows = {}  # initial box (8 int32 as bytes) -> row of the tables
+        self.rows = {}  # initial box and frame (10 int32 as bytes) -> row of the tables
         self.tables = None  # lo, n (rows, K + 1, 4), x_start (rows, K + 1, nvx), y_start, foreseen (rows, K)
 
     def get(self, first: np.ndarray) -> tuple:
         """lo, n, x_start, y_start and foreseen (whether each step allowed for stuck cells) of the
-        vehicles with initial boxes `first` (count, 8: lo, hi)."""
+        vehicles with initial boxes and frames `first` (count, 10: lo, hi, the frame's velocity
+        cells of `Grid.drift`)."""
         keys = [row.tobytes() for row in first.astype(np.int32)]
         missing = {}  # key -> its first vehicle
         for i, key in enumerate(keys):
@@ -62,7 +64,10 @@ class Plans:
 
     def _add(self, first: np.ndarray, keys: list) -> None:
         e = self.engine
-        steps = support.sheared(e.grid, e.inputs, e.dt, (first[:, :4], first[:, 4:]), self.stuck_cells)
+        g = e.grid
+        frame = first[:, 8:]  # the frame's velocity cells: (nvx, nvy) is the road frame, no drift
+        drift = np.where(frame < [g.vx.n, g.vy.n], [g.vx.lo, g.vy.lo] + frame * np.array([g.vx.step, g.vy.step]), 0.0)
+        steps = support.sheared(g, e.inputs, e.dt, (first[:, :4], first[:, 4:8]), self.stuck_cells, drift)
         new = [np.stack([step[i] for step in steps], axis=1).astype(np.int32) for i in range(4)]
         new.append(np.stack([step[4] for step in steps[:-1]], axis=1))
         if self.tables is None or len(self.rows) + len(keys) > CACHED_PLANS:
@@ -75,3 +80,25 @@ class Plans:
         for table, part in zip(self.tables, new):
             table[start:end] = part
         self.rows.update((key, start + i) for i, key in enumerate(keys))
+
+
+def velocity_sources(engine: Engine) -> tuple:
+    """Where each velocity cell gets its mass from under each input row, per grid frame
+    (`factored.velocity_sources`): (vx moves, vx shares, vy moves, vy shares), each (n + 1,
+    input rows, n) on the engine's device, row r < n the frame drifting at velocity cell r's
+    centre, row n the road frame."""
+    from warpfrs.kernels import factored
+
+    wp, dev = engine.wp, engine.device
+    overflow = wp.zeros(1, dtype=wp.int32, device=dev)
+    tables = []
+    for axis, n_a in ((2, engine.inputs.ax.n), (3, engine.inputs.ay.n)):
+        n = engine.grid.axes[axis].n
+        moves = wp.zeros((n + 1, n_a, n), dtype=wp.vec4i, device=dev)
+        shares = wp.zeros((n + 1, n_a, n), dtype=wp.vec4, device=dev)
+        wp.launch(factored.velocity_sources, dim=moves.shape, inputs=[engine.lattice, axis, moves, shares, overflow],
+                  device=dev)
+        tables += [moves, shares]
+    if overflow.numpy()[0]:
+        raise InputError("grid: a velocity cell receives from more than two cells per input row; use kernel 'scatter'")
+    return tuple(tables)

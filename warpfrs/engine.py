@@ -88,18 +88,23 @@ class Engine:
             self._admissible = table.reshape((self.inputs.size, g.vx.n * g.vy.n))
         return self._admissible
 
-    def boxes(self, p0: np.ndarray, q_host: np.ndarray) -> list:
-        """The index boxes of steps 0..K (see `warpfrs.support`) for box probabilities q (K, n_u)."""
+    def boxes(self, p0: np.ndarray, q_host: np.ndarray, drift=(0.0, 0.0)) -> list:
+        """The index boxes of steps 0..K (see `warpfrs.support`) for box probabilities q (K, n_u)
+        in a grid frame moving at `drift` (m/s)."""
         adm = self.admissible_table()
         stuck = [(adm * q_k[None, None, :]).sum(axis=2) <= 0 for q_k in q_host]
-        return support.boxes(self.grid, self.inputs, self.dt, support.initial_box(p0), stuck)
+        return support.boxes(self.grid, self.inputs, self.dt, support.initial_box(p0), stuck, drift)
 
-    def absorber(self, plans=None, vehicle: Vehicle = None, ego: Vehicle = None):
-        """The kernels' `Absorb` argument: the first-hit collision mode against the ego's planned
-        centres `plans` ((K, 2), or (B, K, 2) for a batch, grid frame, m) with the two boxes
-        (default 4 m x 2 m); `plans` None: the product mode, nothing absorbed."""
+    def absorber(self, plans=None, vehicle: Vehicle = None, ego: Vehicle = None, velocity=(0.0, 0.0)):
+        """The kernels' per-vehicle `Absorb` argument of one vehicle starting at `velocity` (m/s):
+        its grid frame (`Grid.drift`) and the first-hit collision mode against the ego's planned
+        centres `plans` ((K, 2), in that frame, see `frame_plans`) with the two boxes (default
+        4 m x 2 m); `plans` None: the product mode, nothing absorbed."""
         wp, A = self.wp, lattice.Absorb()
         A.half = wp.array([half_extents(vehicle or Vehicle(), ego or Vehicle())], dtype=wp.vec2, device=self.device)
+        drift, cell = self.grid.drift(velocity)
+        A.drift = wp.array([drift], dtype=wp.vec2, device=self.device)
+        A.frame = wp.array([cell], dtype=wp.vec2i, device=self.device)
         if plans is None:
             A.on, A.ego = 0, self._no_plan
         else:
@@ -107,12 +112,22 @@ class Engine:
             A.on, A.ego = 1, wp.array(plans.reshape((-1,) + plans.shape[-2:]), dtype=wp.vec2, device=self.device)
         return A
 
+    def frame_plans(self, plans, velocity):
+        """Planned ego centres (..., K, 2) given in the road-anchored grid frame, as seen from the
+        grid frame of a vehicle starting at `velocity` (..., 2): at step k shifted back by
+        drift k dt (nothing in the road frame)."""
+        plans = np.asarray(plans, dtype=float)
+        drift, _ = self.grid.drift(velocity)
+        t = self.dt * np.arange(1, plans.shape[-2] + 1)
+        return plans - np.asarray(drift)[..., None, :] * t[:, None]
+
     def run(self, q, p0: np.ndarray, kernel: str = "scatter", absorb=None):
         """Propagate p0 (grid.shape) with q (K, n_u) on the device.
 
         Each step launches only over the index box that can hold mass (`boxes`); on the CPU the
         scatter kernel runs over the list of states that carry mass instead. absorb: the
-        first-hit mode (`absorber`), or None for the product mode. Returns (p, outside, stuck,
+        first-hit mode and the grid frame (`absorber`), or None for the product mode in the road
+        frame. Returns (p, outside, stuck,
         hit): p a Warp array (K + 1, n_states) float32 with p[0] = p0, outside and hit
         (cumulative) and stuck float64 NumPy arrays (K + 1,); sum(p[k]) + outside[k] + hit[k] = 1.
         """
@@ -123,7 +138,7 @@ class Engine:
         steps, n_u = q.shape
         assert n_u == self.inputs.size, "q must have one column per input"
         n = self.grid.size
-        box = self.boxes(p0, q.numpy())
+        box = self.boxes(p0, q.numpy(), absorb.drift.numpy()[0])
         p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
         wp.copy(p, wp.array(p0.reshape(1, n).astype(np.float32), dtype=wp.float32, device=dev))
         z = self.normalisers(q)
@@ -143,7 +158,7 @@ class Engine:
             src_lo, src_n = box_args(wp, box[k])
             size = support.box_size(box[k])
             wp.launch(step_kernels.leak, dim=size, device=dev,
-                      inputs=[L, p[k], q[k], z[k], src_lo, src_n, leaks[0], leaks[1]])
+                      inputs=[L, p[k], q[k], z[k], src_lo, src_n, absorb, leaks[0], leaks[1]])
             for row, count in enumerate((size, size, support.box_size(box[k + 1]) if absorb.on else 0)):
                 tally[row, k + 1] = self._deterministic_sum(leaks[row], count, partial)
         return p, np.cumsum(tally[0]), tally[1], np.cumsum(tally[2])

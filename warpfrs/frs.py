@@ -19,7 +19,8 @@ class Result:
     """One FRS: p (K+1, nx, ny, nvx, nvy) float32 with p[0] the initial distribution; outside,
     stuck and hit (K+1,); q (K, n_ax, n_ay) box probabilities; collision_step (K,) P_k;
     collision P_col, under the collision `mode`. hit is the absorbed mass (cumulative; zeros in
-    the product mode), so sum(p[k]) + outside[k] + hit[k] = 1."""
+    the product mode), so sum(p[k]) + outside[k] + hit[k] = 1. drift (2,) m/s is the grid
+    frame's velocity (zero in the road frame): at step k the cells sit shifted by drift k dt."""
 
     p: np.ndarray
     outside: np.ndarray
@@ -29,6 +30,7 @@ class Result:
     collision: float
     hit: np.ndarray = None
     mode: str = "product"
+    drift: np.ndarray = (0.0, 0.0)
     position: np.ndarray = field(repr=False, default=None)  # (K+1, nx, ny) summed over velocities
 
     def __repr__(self) -> str:
@@ -43,7 +45,7 @@ class Result:
         with atomic_write(path) as fh:
             np.savez(fh, p=self.p, outside=self.outside, stuck=self.stuck, hit=self.hit, q=self.q,
                      collision_step=self.collision_step, collision=np.float64(self.collision),
-                     mode=np.str_(self.mode))
+                     mode=np.str_(self.mode), drift=np.asarray(self.drift, dtype=np.float64))
 
 
 def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid: Grid = None,
@@ -75,18 +77,19 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
     engine.check_budget(steps, joint=isinstance(model, MarkovModel))
     vehicle, ego = vehicle or Vehicle(), ego or Vehicle()
     p0 = initial.distribution(engine.grid, engine.mapping)
-    absorb = engine.absorber(ego_positions if collision == "first_hit" else None, vehicle, ego)
+    plans = engine.frame_plans(ego_positions, initial.velocity)  # the plan as the grid frame sees it
+    absorb = engine.absorber(plans if collision == "first_hit" else None, vehicle, ego, initial.velocity)
     p, outside, stuck, q, hit = model.run(engine, p0, steps, kernel, absorb)
     marginal = engine.position_marginal(p)
     if collision == "first_hit":
         p_step = np.diff(hit)
     else:
-        p_step = engine.collision(marginal, vehicle, ego, ego_positions)
+        p_step = engine.collision(marginal, vehicle, ego, plans)
     g = engine.grid
     return Result(p=p.numpy().reshape((steps + 1,) + g.shape), outside=outside, stuck=stuck,
                   q=q.reshape((steps,) + engine.inputs.shape), collision_step=p_step,
                   collision=float(combine(p_step, collision)), hit=hit, mode=collision,
-                  position=marginal.numpy().reshape(steps + 1, g.x.n, g.y.n))
+                  drift=g.drift(initial.velocity)[0], position=marginal.numpy().reshape(steps + 1, g.x.n, g.y.n))
 
 
 def _check_steps(model, steps) -> int:

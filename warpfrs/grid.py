@@ -70,16 +70,29 @@ class Axis:
         return self.lo - self.step / 2 <= value <= self.hi + self.step / 2
 
 
+FRAMES = ("road", "moving")
+
+
 @dataclass(frozen=True)
 class Grid:
-    """The 4-D state grid (x, y, vx, vy); flat index order x slowest, vy fastest."""
+    """The 4-D state grid (x, y, vx, vy); flat index order x slowest, vy fastest.
+
+    frame: where the position cells are (docs/engine.md, "Frame"). "road": fixed on the road,
+    anchored at the vehicle's position at t (the paper's). "moving": moving with the vehicle's
+    initial velocity rounded to the nearest velocity cell centre u (`drift`), so that at step k
+    the cells are shifted by u k dt: a vehicle that keeps its speed stays on its cell instead of
+    smearing over two every step, and the x axis need only span what the accelerations reach.
+    """
 
     x: Axis
     y: Axis
     vx: Axis
     vy: Axis
+    frame: str = "road"
 
     def __post_init__(self):
+        if self.frame not in FRAMES:
+            raise InputError(f"grid.frame: unknown frame {self.frame!r}; expected one of {', '.join(FRAMES)}")
         if self.size > MAX_STATES:
             raise InputError(f"grid: {' x '.join(map(str, self.shape))} = {self.size:,} states; "
                              f"at most {MAX_STATES:,}")
@@ -97,9 +110,25 @@ class Grid:
         return cls(g.x, g.y, Axis(0.0, 40.0, 0.4, "grid.vx"), g.vy)
 
     @classmethod
+    def moving(cls) -> "Grid":
+        """The product's grid: 1 m x 0.5 m position cells moving with the vehicle (x -14..10 m,
+        what 2 s of accelerations in -5..3 m/s^2 reach), the paper's velocity axes: 25 x 17 x 51
+        x 26 = 563,550 states. Measured with `warpfrs calibrate` (README, "Calibration")."""
+        g = cls.paper()
+        return cls(Axis(-14.0, 10.0, 1.0, "grid.x"), Axis(-4.0, 4.0, 0.5, "grid.y"), g.vx, g.vy, "moving")
+
+    @classmethod
+    def moving_wide(cls) -> "Grid":
+        """`moving` with vx from 0 m/s (congested traffic): 25 x 17 x 101 x 26 states."""
+        g = cls.moving()
+        return cls(g.x, g.y, Axis(0.0, 40.0, 0.4, "grid.vx"), g.vy, "moving")
+
+    @classmethod
     def parse(cls, value, key: str = "grid") -> "Grid":
-        """A grid from `{"x": [lo, hi, step], "y": ..., "vx": ..., "vy": ...}` (case and grid files)."""
-        return cls(*_axes(value, key, ("x", "y", "vx", "vy")))
+        """A grid from `{"x": [lo, hi, step], "y": ..., "vx": ..., "vy": ..., "frame": "road"}`
+        (case and grid files; frame optional, default "road")."""
+        axes = {k: v for k, v in value.items() if k != "frame"} if isinstance(value, dict) else value
+        return cls(*_axes(axes, key, ("x", "y", "vx", "vy")), value.get("frame", "road"))
 
     @classmethod
     def load(cls, path: str) -> "Grid":
@@ -107,8 +136,22 @@ class Grid:
         return cls.parse(read_json(path, "grid", 1 << 16, root="grid"), "grid")
 
     def as_dict(self) -> dict:
-        """The `parse` form: {"x": [lo, hi, step], ...}."""
-        return {name: [a.lo, a.hi, a.step] for name, a in zip(("x", "y", "vx", "vy"), self.axes)}
+        """The `parse` form: {"x": [lo, hi, step], ..., "frame": ...}."""
+        out = {name: [a.lo, a.hi, a.step] for name, a in zip(("x", "y", "vx", "vy"), self.axes)}
+        return {**out, "frame": self.frame}
+
+    def drift(self, velocity) -> tuple:
+        """The frame's velocity for vehicles starting at `velocity` (..., 2) m/s: (u (..., 2) m/s,
+        cell (..., 2) int). "moving": u the nearest velocity cell centre (clamped to the axes),
+        cell its indices; "road": u = 0, cell = (nvx, nvy), past the axes (the kernels' row of
+        the unmoving frame)."""
+        v = np.asarray(velocity, dtype=float)
+        if self.frame == "road":
+            return np.zeros(v.shape), np.broadcast_to([self.vx.n, self.vy.n], v.shape).astype(int)
+        cell = np.stack([np.clip(np.floor((v[..., i] - a.lo) / a.step + 0.5), 0, a.n - 1)
+                         for i, a in enumerate((self.vx, self.vy))], axis=-1).astype(int)
+        u = np.stack([a.lo + a.step * cell[..., i] for i, a in enumerate((self.vx, self.vy))], axis=-1)
+        return u, cell
 
     @property
     def axes(self) -> tuple:

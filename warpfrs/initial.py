@@ -93,6 +93,11 @@ class Initial:
             raise InputError(f"initial: unknown key {sorted(unknown)[0]!r}")
         return cls(**value)
 
+    @property
+    def velocity(self) -> tuple:
+        """(vx, vy) m/s: the known state's velocity, or the normal's mean velocity."""
+        return tuple((self.state if self.state is not None else self.mean)[2:])
+
     def distribution(self, grid: Grid, mapping: str) -> np.ndarray:
         """p[0] over the grid, float64, shape grid.shape, summing to 1."""
         if self.state is not None:

@@ -30,7 +30,7 @@ kernels index the store in 32 bits, which caps a call at about 140 vehicles of t
 """
 import numpy as np
 
-from warpfrs.batching import Packed, Plans
+from warpfrs.batching import Packed, Plans, velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import Engine
 from warpfrs.errors import InputError
@@ -40,26 +40,6 @@ from warpfrs.kernels import markov as kernels
 from warpfrs.models.markov import MarkovModel, initial_inputs, mixing_tables
 from warpfrs.realtime import MAX_CELLS
 from warpfrs.values import integer, numbers
-
-
-def velocity_sources(engine: Engine) -> tuple:
-    """Where each velocity cell gets its mass from under each input row (`factored.velocity_sources`):
-    (vx moves, vx shares, vy moves, vy shares) on the engine's device."""
-    from warpfrs.kernels import factored
-
-    wp, dev = engine.wp, engine.device
-    overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-    tables = []
-    for axis, n_a in ((2, engine.inputs.ax.n), (3, engine.inputs.ay.n)):
-        n = engine.grid.axes[axis].n
-        moves = wp.zeros((n_a, n), dtype=wp.vec4i, device=dev)
-        shares = wp.zeros((n_a, n), dtype=wp.vec4, device=dev)
-        wp.launch(factored.velocity_sources, dim=(n_a, n), inputs=[engine.lattice, axis, moves, shares, overflow],
-                  device=dev)
-        tables += [moves, shares]
-    if overflow.numpy()[0]:
-        raise InputError("grid: a velocity cell receives from more than two cells per input row")
-    return tuple(tables)
 
 
 class RealtimeMarkov:
@@ -93,7 +73,8 @@ class RealtimeMarkov:
         _, self._mix = kernels.specialised(*engine.inputs.shape)
         self._in = Packed(wp, dev, {
             "mass": (wp.float32, (B, MAX_CELLS)), "start": (wp.int32, (B,)), "ego": (wp.vec2, (B, K)),
-            "half": (wp.vec2, (B,)), "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)),
+            "half": (wp.vec2, (B,)), "drift": (wp.vec2, (B,)), "frame": (wp.vec2i, (B,)),
+            "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)),
             "offsets": (wp.int32, (K + 1, B + 1)), "x_start": (wp.int32, (K + 1, B, g.vx.n)),
             "y_start": (wp.int32, (K + 1, B, g.vy.n)), "stamp": (wp.int32, (1,))})
         self._regions = [self._sources(k) for k in range(K + 1)]
@@ -109,6 +90,7 @@ class RealtimeMarkov:
         self._summary_out = wp.array(ptr=self._summary_host.ptr, shape=(B * K,), dtype=wp.float64, device=dev)
         self._absorb = engine.absorber()  # on in both modes: the product mode scores the same cells
         self._absorb.on, self._absorb.ego, self._absorb.half = 1, self._in.views["ego"], self._in.views["half"]
+        self._absorb.drift, self._absorb.frame = self._in.views["drift"], self._in.views["frame"]
         self._no_cells = (wp.empty(0, dtype=wp.int32, device=dev), wp.empty(0, dtype=wp.float32, device=dev))
         self._capacity = None  # cells per step that the launches and the store are sized for
         self.store = None  # the chain: (n_u, slots) flat, each step's regions from its first slot on
@@ -142,8 +124,9 @@ class RealtimeMarkov:
             raise InputError(f"vehicles: expected {count} Vehicle boxes")
         index, weight = point_cells(e.grid, e.mapping, states)                 # (count, 16, 4), (count, 16)
         live = weight > 0
+        drift, frame = e.grid.drift(states[:, 2:])                            # (count, 2) m/s, cells
         first = np.concatenate([np.where(live[..., None], index, np.iinfo(int).max).min(axis=1),
-                                np.where(live[..., None], index, -1).max(axis=1)], axis=1)   # (count, 8)
+                                np.where(live[..., None], index, -1).max(axis=1), frame], axis=1)   # (count, 10)
         host = self._in.host
         if first.tobytes() != self._staged:  # else the packed inputs hold this call's regions already
             self._stage_regions(*self._plans.get(first)[:4])
@@ -156,8 +139,9 @@ class RealtimeMarkov:
         host["mass"][:count] = 0.0
         vehicle, cell = np.nonzero(live)
         np.add.at(host["mass"], (vehicle, self._initial_slots(vehicle, index[vehicle, cell])), weight[vehicle, cell])
-        host["ego"][:count] = plans
+        host["ego"][:count] = e.frame_plans(plans, states[:, 2:])            # as each grid frame sees them
         host["half"][:count] = [half_extents(v, self.ego_size) for v in vehicles]
+        host["drift"][:count], host["frame"][:count] = drift, frame
         # A stamp comes back after 2^31 - 1 calls; marks it finds then are of pairs in the regions,
         # whose slots this call writes, so they only cost reads.
         self._calls = self._calls % (2 ** 31 - 1) + 1
@@ -270,7 +254,7 @@ class RealtimeMarkov:
             if k > 0:
                 wp.launch(kernels.lines, dim=(B, X.count.shape[1] + Y.count.shape[1]), device=dev, inputs=[
                     e.lattice, src, self._regions[k], *self._velocities, occupied_x[k - 1], occupied_y[k - 1],
-                    views["stamp"], X, Y])
+                    views["stamp"], self._absorb, X, Y])
             wp.launch(kernels.step, dim=int(self._capacity[k]), device=dev, inputs=[
                 e.lattice, self.store, self._planes, k, K, src, self._regions[k], self._first_slots[max(k - 1, 0)],
                 self._first_slots[k], X, Y, self._norm, self._stuck_cells, views["start"], views["mass"], occupied_x,

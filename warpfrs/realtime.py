@@ -27,6 +27,7 @@ import numpy as np
 
 from warpfrs.batching import Packed as _Packed
 from warpfrs.batching import Plans as _Plans
+from warpfrs.batching import velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.errors import InputError
@@ -107,6 +108,7 @@ class RealtimeFRS:
             "weights": (wp.float64, (B * K, modes)), "mean": (wp.float64, (B * K, modes, 2)),
             "std": (wp.float64, (B * K, modes, 2)), "rho": (wp.float64, (B * K, modes)),
             "cell_mass": (wp.float32, (B * MAX_CELLS,)), "ego": (wp.vec2, (B, K)), "half": (wp.vec2, (B,)),
+            "drift": (wp.vec2, (B,)), "frame": (wp.vec2i, (B,)),
             "cell_index": (wp.int32, (B * MAX_CELLS,)), "foreseen": (wp.int32, (B * K,)),
             "box_lo": (wp.vec4i, (K + 1, B)), "box_n": (wp.vec4i, (K + 1, B)), "offsets": (wp.int32, (K + 1, B + 1)),
             "x_start": (wp.int32, (K + 1, B, engine.grid.vx.n)), "y_start": (wp.int32, (K + 1, B, engine.grid.vy.n)),
@@ -124,14 +126,15 @@ class RealtimeFRS:
         self._summary = self._summary_host.numpy()
         self._summary_out = wp.array(ptr=self._summary_host.ptr, shape=(B * 3 * K,), dtype=wp.float64, device=dev)
         self._absorb = engine.absorber()
-        self._absorb.half = self._in.views["half"]
+        self._absorb.half, self._absorb.drift = self._in.views["half"], self._in.views["drift"]
+        self._absorb.frame = self._in.views["frame"]
         if self.collision == "first_hit":  # against the staged plans
             self._absorb.on, self._absorb.ego = 1, self._in.views["ego"]
         self._last = (0, None, {})  # the last call's count, states and exactly recomputed vehicles
         self._p_flat = self.p.reshape((B * (K + 1) * n,))
         if self.kernel != "scatter":  # the factored step: its kernels, tables and shares q(u) / Z(v)
             self._kernels, self._bits = self._specialised()
-            self._tables = self._velocity_sources()
+            self._tables = velocity_sources(engine)
             self._c = wp.zeros(B * K * n_u * nvel, dtype=wp.float32, device=dev)
         if self.kernel != "factored":  # the scatter's off-grid, stuck and absorbed mass, spread over buckets
             self.outside, self.stuck, self.hit = (wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
@@ -176,13 +179,16 @@ class RealtimeFRS:
         flat = index @ self._strides + self._vehicle_offsets[:count, None]
         host["cell_index"][:cells] = np.where(weight > 0, flat, -1).ravel()
         host["cell_mass"][:cells] = weight.ravel()
+        drift, frame = e.grid.drift(states[:, 2:])                            # (count, 2) m/s, cells
+        plans = e.frame_plans(plans, states[:, 2:])                           # as each grid frame sees them
         host["ego"][:count] = plans
         host["half"][:count] = [half_extents(v, self.ego_size) for v in vehicles]
+        host["drift"][:count], host["frame"][:count] = drift, frame
         if count < B:  # unused slots: no initial cells, nothing to place
             host["cell_index"][cells:] = -1
         live = weight[..., None] > 0
         first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
-                                np.where(live, index, -1).max(axis=1)], axis=1)   # (count, 8)
+                                np.where(live, index, -1).max(axis=1), frame], axis=1)   # (count, 10)
         if first.tobytes() != self._staged[0]:  # else the packed inputs hold this call's regions already
             plan = self._plans.get(first)
             self._staged = (first.tobytes(), plan, self._stage_regions(*plan))
@@ -256,12 +262,12 @@ class RealtimeFRS:
 
     def _exact(self, b: int, state, plan, vehicle: Vehicle) -> tuple:
         """Vehicle b's P_k (K,) and position marginals (K + 1, nx, ny) recomputed with the
-        engine's exact (box-probability-aware) boxes."""
+        engine's exact (box-probability-aware) boxes; plan: (K, 2) as its grid frame sees it."""
         e, K, g = self.engine, self.steps, self.engine.grid
         b = int(b)
         p0 = Initial(state=tuple(state)).distribution(e.grid, e.mapping)
         first_hit = self.collision == "first_hit"
-        absorb = e.absorber(plan if first_hit else None, vehicle, self.ego_size)
+        absorb = e.absorber(plan if first_hit else None, vehicle, self.ego_size, tuple(state[2:]))
         p, _, _, hit = e.run(self.q[b * K:(b + 1) * K], p0, "scatter", absorb)
         marginal = e.position_marginal(p)
         frs = marginal.numpy().astype(np.float64).reshape(K + 1, g.x.n, g.y.n)
@@ -302,25 +308,6 @@ class RealtimeFRS:
         table = e.admissible_table().reshape(-1, e.inputs.ax.n, e.inputs.ay.n).transpose(1, 2, 0)
         bits = self.wp.array(factored.admissible_rows(table), dtype=self.wp.int32, device=e.device)
         return factored.specialised(e.inputs.ax.n, e.inputs.ay.n, self.branchless, self.run), bits
-
-    def _velocity_sources(self) -> tuple:
-        """The factored kernel's tables of velocity sources, vx then vy (see `velocity_sources`)."""
-        from warpfrs.kernels import factored
-
-        e, wp = self.engine, self.wp
-        overflow = wp.zeros(1, dtype=wp.int32, device=e.device)
-        tables = []
-        for axis, n_a in ((2, e.inputs.ax.n), (3, e.inputs.ay.n)):
-            n = e.grid.axes[axis].n
-            moves = wp.zeros((n_a, n), dtype=wp.vec4i, device=e.device)
-            shares = wp.zeros((n_a, n), dtype=wp.vec4, device=e.device)
-            wp.launch(factored.velocity_sources, dim=(n_a, n), inputs=[e.lattice, axis, moves, shares, overflow],
-                      device=e.device)
-            tables += [moves, shares]
-        if overflow.numpy()[0]:
-            raise InputError("grid: a velocity cell receives from more than two cells per input row; "
-                             "use kernel 'scatter'")
-        return tuple(tables)
 
     def _sources(self, k: int, mid: bool = False):
         """The kernels' Sources struct over step k's regions, or (mid) the factored kernel's mid
@@ -408,7 +395,7 @@ class RealtimeFRS:
         views = self._in.views
         wp.launch(lateral, dim=self._sizes("mid_runs", k), device=dev,
                   inputs=[L, self._p_flat, self._c, k, self.steps, src, mid, views["mid_runs"][k], vy_moves, vy_shares,
-                          self._h])
+                          self._h, self._absorb])
         wp.launch(longitudinal, dim=self._sizes("runs", k + 1), device=dev,
                   inputs=[L, self.p, z, k, src, mid, dst, views["runs"][k + 1], vx_moves, vx_shares, self._h,
                           self.summary, self._absorb])

@@ -61,19 +61,22 @@ def landing(L: Lattice, axis: int, v: float, a: float):
 
 
 @wp.kernel
-def velocity_sources(L: Lattice, axis: int, moves: wp.array2d(dtype=wp.vec4i), shares: wp.array2d(dtype=wp.vec4),
+def velocity_sources(L: Lattice, axis: int, moves: wp.array3d(dtype=wp.vec4i), shares: wp.array3d(dtype=wp.vec4),
                      overflow: wp.array(dtype=int)):
-    """How mass reaches velocity cell t of axis `axis` (2: vx, 3: vy) under input row a: from at
-    most two source cells s, each with the shift `off` of its paired position axis (`landing`).
-    moves[a, t] = (s0, off0, s1, off1); shares[a, t] = the two position weights of each slot
-    times the slot's velocity weight (unused slot: slot 0 repeated with weights 0, so the step
-    kernels may load it without branching).
+    """How mass reaches velocity cell t of axis `axis` (2: vx, 3: vy) under input row a, in a
+    grid frame drifting at the centre of velocity cell r of that axis (r = n: the road frame,
+    no drift): from at most two source cells s, each with the shift `off` of its paired position
+    axis (`landing` of the velocity relative to the frame). moves[r, a, t] = (s0, off0, s1,
+    off1); shares[r, a, t] = the two position weights of each slot times the slot's velocity
+    weight (unused slot: slot 0 repeated with weights 0, so the step kernels may load it without
+    branching).
 
     Sources that land beyond half a cell off the axis are left out (no input reaching there is
     admissible); at most two remain, `overflow` counts the cells where more would."""
-    a, t = wp.tid()
+    r, a, t = wp.tid()
     acc = L.a_lo[axis - 2] + L.a_step[axis - 2] * float(a)
     n = L.n[axis]
+    drift = wp.where(r < n, centre(L, axis, r), 0.0)
     first = first_source(L, t, acc * L.dt / L.step[axis])
     found = int(0)
     move = wp.vec4i(t, 0, t, 0)
@@ -83,7 +86,7 @@ def velocity_sources(L: Lattice, axis: int, moves: wp.array2d(dtype=wp.vec4i), s
         if f >= -0.5 - SNAP and f <= float(n) - 0.5 + SNAP:
             w = axis_weight(L, f, n, 1, t)
             if w > 0.0:
-                off, w0, w1 = landing(L, axis - 2, centre(L, axis, s), acc)
+                off, w0, w1 = landing(L, axis - 2, centre(L, axis, s) - drift, acc)
                 if found < 2:
                     move[2 * found] = s
                     move[2 * found + 1] = off
@@ -95,8 +98,8 @@ def velocity_sources(L: Lattice, axis: int, moves: wp.array2d(dtype=wp.vec4i), s
     if found == 1:
         move[2] = move[0]
         move[3] = move[1]
-    moves[a, t] = move
-    shares[a, t] = share
+    moves[r, a, t] = move
+    shares[r, a, t] = share
 
 
 @wp.kernel
@@ -264,8 +267,8 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
 
     @wp.kernel(module=module)
     def lateral(L: Lattice, p: wp.array(dtype=float), c: wp.array(dtype=float), k: int, steps: int,
-                src: Sources, mid: Sources, runs: wp.array(dtype=int), vy_moves: wp.array2d(dtype=wp.vec4i),
-                vy_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float)):
+                src: Sources, mid: Sources, runs: wp.array(dtype=int), vy_moves: wp.array3d(dtype=wp.vec4i),
+                vy_shares: wp.array3d(dtype=wp.vec4), h: wp.array(dtype=float), A: Absorb):
         """h[a C + t] (C = h's columns, len(h) / n_ax) for the t-th cell (x, y', vx, vy') of the
         mid regions and every ax row a: the mass that the inputs (a, any ay) move laterally from
         vehicle b's step k (p: (B, K + 1, N) flattened; c: `normaliser`'s shares) onto (y', vy').
@@ -279,6 +282,7 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
             if t >= runs[runs.shape[0] - 1]:
                 return
         b = batch_member(runs, t)
+        fy = A.frame[b][1]  # the table row of vehicle b's frame drift
         ix, iy, ivx, ivy, rx, ry = run_cell(mid, b, t - runs[b], 1, run)
         ix = wp.min(ix, L.n[0] - 1)
         lo = src.lo[b]  # the source region's bounds (x and vx hold by construction)
@@ -290,8 +294,8 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         block = block_t()
         second = int(0)  # runs of one cell: bit ib set where ay row ib has a second source
         for ib in range(n_ay):
-            move = vy_moves[ib, ivy]
-            share = vy_shares[ib, ivy]
+            move = vy_moves[fy, ib, ivy]
+            share = vy_shares[fy, ib, ivy]
             sb = move[0]
             held = share[0] + share[1] > 0.0 and sb >= lo[3] and sb < lo[3] + n[3]
             line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[1], held)
@@ -306,8 +310,8 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
             if second != 0:
                 for ib in range(n_ay):
                     if (second >> ib) & 1 != 0:
-                        block = second_source(p, src, b, lo, n, row, plane, top, iy, vy_moves[ib, ivy],
-                                              vy_shares[ib, ivy], c, shares + ib * n_ax * plane, block)
+                        block = second_source(p, src, b, lo, n, row, plane, top, iy, vy_moves[fy, ib, ivy],
+                                              vy_shares[fy, ib, ivy], c, shares + ib * n_ax * plane, block)
         m = mid.n[b]
         columns = h.shape[0] / n_ax
         cell = mid.offsets[b] + ((rx * m[1] + ry) * m[2] + ivx - mid.lo[b][2]) * m[3] + ivy - mid.lo[b][3]
@@ -342,8 +346,8 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
 
     @wp.kernel(module=module)
     def longitudinal(L: Lattice, p: wp.array3d(dtype=float), z: wp.array3d(dtype=float), k: int, src: Sources,
-                     mid: Sources, dst: Sources, runs: wp.array(dtype=int), vx_moves: wp.array2d(dtype=wp.vec4i),
-                     vx_shares: wp.array2d(dtype=wp.vec4), h: wp.array(dtype=float),
+                     mid: Sources, dst: Sources, runs: wp.array(dtype=int), vx_moves: wp.array3d(dtype=wp.vec4i),
+                     vx_shares: wp.array3d(dtype=wp.vec4), h: wp.array(dtype=float),
                      summary: wp.array2d(dtype=wp.float64), A: Absorb):
         """p[b, k + 1] over vehicle b's target region: the mass h moves longitudinally onto each
         cell, plus the cell's own mass where it cannot move (z[b, k, its velocity] = 0; added to
@@ -357,6 +361,7 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
             if t >= runs[runs.shape[0] - 1]:
                 return
         b = batch_member(runs, t)
+        fx = A.frame[b][0]  # the table row of vehicle b's frame drift
         ix, iy, ivx, ivy, rx, _ = run_cell(dst, b, t - runs[b], 0, run)
         width = dst.n[b][0]
         totals = runs_t()
@@ -367,8 +372,8 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         n = mid.n[b]
         ry = iy - mid.y_start[b, ivy]
         for a in range(n_ax):
-            move = vx_moves[a, ivx]
-            share = vx_shares[a, ivx]
+            move = vx_moves[fx, a, ivx]
+            share = vx_shares[fx, a, ivx]
             base = a * columns + first
             sa = move[0]
             held = share[0] + share[1] > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]

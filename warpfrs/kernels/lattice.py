@@ -253,7 +253,8 @@ class Targets:
 
 @wp.func
 def targets(L: Lattice, ix: int, iy: int, ivx: int, ivy: int, vx: float, vy: float, ax: float, ay: float):
-    """The landing cells of state (ix, iy, ivx, ivy) with velocity (vx, vy) under input (ax, ay)."""
+    """The landing cells of state (ix, iy, ivx, ivy) under input (ax, ay); (vx, vy) its velocity
+    relative to the grid frame (the cell's centre minus the frame's drift), which moves it."""
     t = Targets()
     x0, wx0, x1, wx1 = axis_targets(L, moved(L, 0, ix, vx, ax), L.n[0], 0)
     y0, wy0, y1, wy1 = axis_targets(L, moved(L, 1, iy, vy, ay), L.n[1], 0)
@@ -298,13 +299,17 @@ def overlaps(L: Lattice, axis: int, i: int, e: float, half: float) -> bool:
 
 @wp.struct
 class Absorb:
-    """The first-hit collision mode of a launch (docs/engine.md, "Collision"): mass that lands
-    on a position cell overlapping the ego's box at the target step goes to a `hit` tally instead
-    of the target array. on = 0 (the product mode): nothing is absorbed."""
+    """Per vehicle of a launch: its grid frame and the first-hit collision mode (docs/engine.md,
+    "Frame", "Collision"). In the moving frame positions move by the velocity relative to the
+    frame, v - drift[b]. With on = 1, mass that lands on a position cell overlapping the ego's box
+    at the target step goes to a `hit` tally instead of the target array; on = 0 (the product
+    mode): nothing is absorbed."""
 
     on: int
     ego: wp.array2d(dtype=wp.vec2)  # (B, K): the ego's centre at steps 1..K, each vehicle's grid frame (m)
     half: wp.array(dtype=wp.vec2)   # (B,): (Ls + Le) / 2, (Ws + We) / 2 of each vehicle and the ego (m)
+    drift: wp.array(dtype=wp.vec2)  # (B,): the grid frame's velocity (m/s); 0 in the road frame
+    frame: wp.array(dtype=wp.vec2i)  # (B,): drift's velocity cells, (nvx, nvy) for the road frame
 
 
 @wp.func

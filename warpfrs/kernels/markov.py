@@ -108,8 +108,9 @@ def move(L: Lattice, mixed: wp.array(dtype=float), norm: wp.array2d(dtype=float)
             wp.atomic_add(joint_next, i * n_u + u, mass)
         wp.atomic_add(stuck, k, bucket, wp.float64(mass))
         return
-    vx = centre(L, 2, ivx)
-    vy = centre(L, 3, ivy)
+    u_0 = A.drift[0]  # positions move in the grid frame of A's vehicle 0
+    vx = centre(L, 2, ivx) - u_0[0]
+    vy = centre(L, 3, ivy) - u_0[1]
     ax, ay = input_accel(L, u)
     deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), mass, joint_next, n_u, u, outside, k, bucket,
             A, 0, k, hit, k, bucket)
@@ -197,17 +198,19 @@ class Lines:
 
 
 @wp.func
-def line(L: Lattice, src: Sources, dst: Sources, b: int, pos: int, r: int, moves: wp.array2d(dtype=wp.vec4i),
-         shares: wp.array2d(dtype=wp.vec4), occupied: wp.array2d(dtype=int), stamp: int, out: Lines):
-    """Row r of `out` for vehicle b (`Lines`): the sources in `src` of a pair of position axis pos;
-    none where the pair lies outside the target region `dst`."""
+def line(L: Lattice, src: Sources, dst: Sources, b: int, pos: int, r: int, moves: wp.array3d(dtype=wp.vec4i),
+         shares: wp.array3d(dtype=wp.vec4), occupied: wp.array2d(dtype=int), stamp: int, frame: int, out: Lines):
+    """Row r of `out` for vehicle b (`Lines`): the sources in `src` of a pair of position axis pos,
+    in the grid frame of table row `frame` (`batching.velocity_sources`); none where the pair lies
+    outside the target region `dst`."""
     pairs = L.n[pos] * L.n[pos + 2]
     row = r / pairs
     j = (r - row * pairs) / L.n[pos + 2]
     v = r - row * pairs - j * L.n[pos + 2]
     count = int(0)
     if in_row(dst, b, pos, j, v):
-        count, part, weight, vel = pair_sources(L, src, b, pos, j, moves[row, v], shares[row, v], occupied, stamp)
+        count, part, weight, vel = pair_sources(L, src, b, pos, j, moves[frame, row, v], shares[frame, row, v],
+                                                occupied, stamp)
         out.part[b, r] = part
         out.weight[b, r] = weight
         out.vel[b, r] = vel
@@ -215,18 +218,18 @@ def line(L: Lattice, src: Sources, dst: Sources, b: int, pos: int, r: int, moves
 
 
 @wp.kernel
-def lines(L: Lattice, src: Sources, dst: Sources, vx_moves: wp.array2d(dtype=wp.vec4i),
-          vx_shares: wp.array2d(dtype=wp.vec4), vy_moves: wp.array2d(dtype=wp.vec4i),
-          vy_shares: wp.array2d(dtype=wp.vec4), occupied_x: wp.array2d(dtype=int), occupied_y: wp.array2d(dtype=int),
-          stamp: wp.array(dtype=int), X: Lines, Y: Lines):
+def lines(L: Lattice, src: Sources, dst: Sources, vx_moves: wp.array3d(dtype=wp.vec4i),
+          vx_shares: wp.array3d(dtype=wp.vec4), vy_moves: wp.array3d(dtype=wp.vec4i),
+          vy_shares: wp.array3d(dtype=wp.vec4), occupied_x: wp.array2d(dtype=int), occupied_y: wp.array2d(dtype=int),
+          stamp: wp.array(dtype=int), A: Absorb, X: Lines, Y: Lines):
     """The `Lines` X ((x, vx) under ax rows) and Y ((y, vy) under ay rows) of a move from regions
     `src` (whose occupied pairs occupied_x, occupied_y carry stamp[0]) onto regions `dst`: one
     thread per (vehicle, row of X, then of Y)."""
     b, r = wp.tid()
     if r < X.count.shape[1]:
-        line(L, src, dst, b, 0, r, vx_moves, vx_shares, occupied_x, stamp[0], X)
+        line(L, src, dst, b, 0, r, vx_moves, vx_shares, occupied_x, stamp[0], A.frame[b][0], X)
     else:
-        line(L, src, dst, b, 1, r - X.count.shape[1], vy_moves, vy_shares, occupied_y, stamp[0], Y)
+        line(L, src, dst, b, 1, r - X.count.shape[1], vy_moves, vy_shares, occupied_y, stamp[0], A.frame[b][1], Y)
 
 
 @wp.func

@@ -72,8 +72,9 @@ def send(L: Lattice, ix: int, iy: int, ivx: int, ivy: int, u: int, share: float,
     if not admissible(L, vx, vy, ax, ay):
         return
     if share > 0.0:
-        deposit(L, targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay), share, p_next, 1, 0, outside, out_row, bucket,
-                A, b, step, hit, hit_row, hit_col)
+        u_b = A.drift[b]
+        deposit(L, targets(L, ix, iy, ivx, ivy, vx - u_b[0], vy - u_b[1], ax, ay), share, p_next, 1, 0, outside,
+                out_row, bucket, A, b, step, hit, hit_row, hit_col)
 
 
 @wp.func
@@ -161,7 +162,8 @@ def scatter_region(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=f
 @wp.func
 def gather_positions(L: Lattice, p: wp.array(dtype=float), tx: int, ty: int, sa: int, sb: int,
                      vx: float, vy: float, ax: float, ay: float, scale: float) -> float:
-    """Mass that sources of velocity cell (sa, sb) send to position cell (tx, ty), times scale."""
+    """Mass that sources of velocity cell (sa, sb) send to position cell (tx, ty), times scale;
+    (vx, vy) the sources' velocity relative to the grid frame."""
     x_first = first_source(L, tx, displacement(L, 0, vx, ax))
     y_first = first_source(L, ty, displacement(L, 1, vy, ay))
     total = float(0.0)
@@ -182,8 +184,10 @@ def gather(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float),
            A: Absorb, step: int, absorbed: wp.array(dtype=float)):
     """One thread per target cell of the index box that can receive mass: sum every transfer
     that reaches it, in a fixed order. On a cell that `A` absorbs at `step` the sum goes to
-    absorbed[t] (the t-th cell of the box) instead, for a deterministic sum of the hit mass."""
+    absorbed[t] (the t-th cell of the box) instead, for a deterministic sum of the hit mass.
+    Positions move in the frame of `A`'s vehicle 0."""
     t = wp.tid()
+    u_0 = A.drift[0]
     tx, ty, ta, tb = box_cell(box_lo, box_n, t)
     j = flat(L, tx, ty, ta, tb)
     total = float(0.0)
@@ -204,7 +208,7 @@ def gather(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float),
                         wb = axis_weight(L, sped(L, 3, sb, ay), L.n[3], 1, tb)
                         zs = z[sa * L.n[3] + sb]
                         if wb > 0.0 and zs > 0.0 and admissible(L, vx, vy, ax, ay):
-                            total += gather_positions(L, p, tx, ty, sa, sb, vx, vy, ax, ay,
+                            total += gather_positions(L, p, tx, ty, sa, sb, vx - u_0[0], vy - u_0[1], ax, ay,
                                                       qu / zs * wa * wb)
     if A.on != 0:
         hit = absorbs(L, A, 0, step, tx, ty)
@@ -214,9 +218,9 @@ def gather(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float),
 
 @wp.kernel
 def leak(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float), z: wp.array(dtype=float),
-         box_lo: wp.vec4i, box_n: wp.vec4i, outside: wp.array(dtype=float), stuck: wp.array(dtype=float)):
-    """Per source state of the box (t-th): the mass its move sends off the grid, and the mass that
-    cannot move."""
+         box_lo: wp.vec4i, box_n: wp.vec4i, A: Absorb, outside: wp.array(dtype=float), stuck: wp.array(dtype=float)):
+    """Per source state of the box (t-th): the mass its move sends off the grid (in the frame of
+    `A`'s vehicle 0), and the mass that cannot move."""
     t = wp.tid()
     ix, iy, ivx, ivy = box_cell(box_lo, box_n, t)
     mass = p[flat(L, ix, iy, ivx, ivy)]
@@ -232,7 +236,7 @@ def leak(L: Lattice, p: wp.array(dtype=float), q: wp.array(dtype=float), z: wp.a
             for u in range(q.shape[0]):
                 ax, ay = input_accel(L, u)
                 if q[u] > 0.0 and admissible(L, vx, vy, ax, ay):
-                    tg = targets(L, ix, iy, ivx, ivy, vx, vy, ax, ay)
+                    tg = targets(L, ix, iy, ivx, ivy, vx - A.drift[0][0], vy - A.drift[0][1], ax, ay)
                     for c in range(16):
                         j, w = corner(L, tg, c)
                         if j < 0:

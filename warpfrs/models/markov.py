@@ -131,7 +131,8 @@ def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: fl
     chunks = (n + CHUNK - 1) // CHUNK
     partial = wp.zeros((chunks, n_u), dtype=wp.float64, device=dev)
     q = np.zeros((steps, n_u))
-    box = support.boxes(engine.grid, engine.inputs, engine.dt, support.initial_box(p0), [stuck_cells] * steps)
+    box = support.boxes(engine.grid, engine.inputs, engine.dt, support.initial_box(p0), [stuck_cells] * steps,
+                        absorb.drift.numpy()[0])
     lo, size = box_args(wp, box[0])
     wp.launch(kernels.state_marginal, dim=support.box_size(box[0]), inputs=[L, joint, n_u, p[0], lo, size],
               device=dev)
