@@ -1,22 +1,25 @@
 """The approaches that turn a vehicle's state and prediction into P_k against ego plans.
 
 - `predicted`: the predictor's mixture on the batched real-time path (`RealtimeFRS`);
-- `markov`: Althoff's baseline started on the zero-acceleration input cell (his default);
+- `markov`: Althoff's baseline started on the zero-acceleration input cell (his default), on
+  its batched real-time path (`RealtimeMarkov`);
 - `markov_measured`: the same started on the measured acceleration's cell.
 
 A call scores B vehicles, vehicle b against G plans of its own. In the product mode one FRS per
 vehicle serves all its plans (the FRS's position marginals scored once per plan); in the
 first-hit mode the absorbed mass depends on the plan, so every (vehicle, plan) pair gets its own
-FRS, batched on the real-time path. Every FRS is in its vehicle's grid frame: anchored at its
-position at t, so `states` are (0, 0, vx, vy) and `plans` are relative to that position.
+FRS, batched on the real-time paths. Every FRS is in its vehicle's grid frame: anchored at its
+position at t, so `states` are (0, 0, vx, vy) and `plans` are relative to that position (on a
+moving grid the paths see them from the moving frame themselves).
 """
 import time
 
 import numpy as np
 
-from warpfrs import Initial, MarkovModel, PredictedModel, propagate
+from warpfrs import PredictedModel
 from warpfrs.collision import Vehicle, check_mode
 from warpfrs.errors import InputError
+from warpfrs.markov_realtime import RealtimeMarkov
 from warpfrs.realtime import RealtimeFRS
 
 APPROACHES = ("predicted", "markov", "markov_measured")
@@ -50,6 +53,8 @@ class Approaches:
         self.collision = check_mode(collision)
         self.realtime = (RealtimeFRS(engine, steps, modes=3, batch=batch, collision=collision, ego=self.ego)
                          if "predicted" in self.names else None)
+        self.markov = (RealtimeMarkov(engine, steps, batch=batch, collision=collision, ego=self.ego)
+                       if any(n in MARKOV_STARTS for n in self.names) else None)
         self.seconds = dict.fromkeys(self.names, 0.0)
         self.calls = dict.fromkeys(self.names, 0)
 
@@ -89,46 +94,39 @@ class Approaches:
     def _predicted(self, prediction, index, states, plans, vehicles, keep_frs):
         models = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i], prediction.rho[i])
                   for i in index]
+        return self._run(self.realtime, models, states, plans, vehicles, keep_frs)
+
+    def _markov(self, start, states, accels, plans, vehicles, keep_frs):
+        starts = np.asarray(accels, dtype=float) if start == "measured" else np.zeros((len(states), 2))
+        return self._run(self.markov, list(starts), states, plans, vehicles, keep_frs)
+
+    def _run(self, realtime, firsts, states, plans, vehicles, keep_frs):
+        """P_k (B, G, K) and the marginals (or None) of one real-time path: `firsts` are what its
+        `assess` takes first per vehicle (models, or start accelerations)."""
         B, G = plans.shape[:2]
         if self.collision == "first_hit":  # a FRS per (vehicle, plan)
             pairs = [(b, g) for b in range(B) for g in range(G)]
-            p_step, frs = self._batched([models[b] for b, _ in pairs], [states[b] for b, _ in pairs],
+            p_step, frs = self._batched(realtime, [firsts[b] for b, _ in pairs], [states[b] for b, _ in pairs],
                                         [plans[b, g] for b, g in pairs], [vehicles[b] for b, _ in pairs], keep_frs)
             return p_step.reshape(B, G, self.steps), frs
-        p_step, frs = self._batched(models, states, plans[:, 0], vehicles, keep_frs or G > 1)
+        p_step, frs = self._batched(realtime, firsts, states, plans[:, 0], vehicles, keep_frs or G > 1)
         if G == 1:
             return p_step[:, None], frs if keep_frs else None
-        scored = np.stack([self.engine.collision(self._device(frs[b]), vehicles[b], self.ego, plans[b])
+        seen = self.engine.frame_plans(plans, np.asarray(states, dtype=float)[:, None, 2:])  # as the FRS's frame does
+        scored = np.stack([self.engine.collision(self._device(frs[b]), vehicles[b], self.ego, seen[b])
                            for b in range(B)])
         return scored, frs if keep_frs else None
 
-    def _batched(self, models, states, plans, vehicles, keep_frs):
-        """`RealtimeFRS.assess` over any number of vehicles, `batch` at a time."""
-        size = self.realtime.batch
+    def _batched(self, realtime, firsts, states, plans, vehicles, keep_frs):
+        """`realtime.assess` over any number of vehicles, `batch` at a time."""
+        size = realtime.batch
         p_step, frs = [], []
-        for s in range(0, len(models), size):
+        for s in range(0, len(firsts), size):
             part = slice(s, s + size)
-            p_step.append(self.realtime.assess(models[part], states[part], plans[part], vehicles[part]))
+            p_step.append(realtime.assess(firsts[part], states[part], plans[part], vehicles[part]))
             if keep_frs:
-                frs.append(self.realtime.marginals())
+                frs.append(realtime.marginals())
         return np.concatenate(p_step), np.concatenate(frs) if keep_frs else None
-
-    def _markov(self, start, states, accels, plans, vehicles, keep_frs):
-        B, G = plans.shape[:2]
-        runs = G if self.collision == "first_hit" else 1
-        p_step = np.zeros((B, G, self.steps))
-        frs = []
-        for b in range(B):
-            model = MarkovModel(accel=tuple(accels[b]) if start == "measured" else (0.0, 0.0))
-            for g in range(runs):
-                result = propagate(model, Initial(state=tuple(states[b])), plans[b, g], steps=self.steps,
-                                   engine=self.engine, vehicle=vehicles[b], ego=self.ego,
-                                   collision=self.collision)
-                p_step[b, g] = result.collision_step
-            if runs == 1 and G > 1:
-                p_step[b] = self.engine.collision(self._device(result.position), vehicles[b], self.ego, plans[b])
-            frs.append(result.position)
-        return p_step, np.stack(frs) if keep_frs else None
 
     def _device(self, marginal: np.ndarray):
         """A (K + 1, nx, ny) host marginal as the engine's (K + 1, nx ny) device array."""

@@ -1,10 +1,11 @@
-"""Which grid a recording command runs on: `--grid auto | paper | wide | FILE`.
+"""Which grid a command runs on: `--grid auto | moving | moving-wide | paper | wide | FILE`.
 
-`paper` is the paper's grid (vx 20..40 m/s), `wide` the same with vx from 0 m/s (congested real
-traffic, braking; twice the states), FILE a JSON grid (`Grid.parse`). `auto` takes the paper grid
-unless more than `OFF_AXIS_SHARE` of the recording's speeds leave its vx axis, and then the wide
-one, saying so on stderr. Vehicle-times whose speed is off the chosen grid are skipped and counted
-by the commands.
+`moving` is the product's grid (`Grid.moving`: 1 m x 0.5 m cells in a frame moving with the
+vehicle, the paper's velocity axes, vx 20..40 m/s), `moving-wide` the same with vx from 0 m/s
+(congested real traffic, braking; twice the states); `paper` and `wide` are the paper's grid fixed
+on the road and its wide form; FILE a JSON grid (`Grid.parse`). `auto` takes `moving` unless more
+than `OFF_AXIS_SHARE` of the speeds leave its vx axis, and then `moving-wide`, saying so on
+stderr. Vehicle-times whose speed is off the chosen grid are skipped and counted by the commands.
 """
 import sys
 
@@ -12,7 +13,8 @@ import numpy as np
 
 from warpfrs import Grid
 
-CHOICES = ("auto", "paper", "wide")
+PRESETS = {"moving": Grid.moving, "moving-wide": Grid.moving_wide, "paper": Grid.paper, "wide": Grid.wide}
+CHOICES = ("auto",) + tuple(PRESETS)
 OFF_AXIS_SHARE = 0.01
 
 
@@ -26,15 +28,13 @@ def on_grid(grid: Grid, velocity) -> np.ndarray:
 
 def select_grid(spec: str, velocity=None) -> Grid:
     """The grid named by `spec` (one of CHOICES or a grid file); `auto` looks at `velocity` (N, 2)."""
-    if spec == "paper":
-        return Grid.paper()
-    if spec == "wide":
-        return Grid.wide()
+    if spec in PRESETS:
+        return PRESETS[spec]()
     if spec != "auto":
         return Grid.load(spec)
-    off = 1.0 - on_grid(Grid.paper(), velocity).mean() if velocity is not None and len(velocity) else 0.0
+    off = 1.0 - on_grid(Grid.moving(), velocity).mean() if velocity is not None and len(velocity) else 0.0
     if off <= OFF_AXIS_SHARE:
-        return Grid.paper()
-    print(f"warpfrs: {100 * off:.1f}% of the speeds leave the paper grid's vx axis (20..40 m/s): "
-          f"running on the wide grid (vx 0..40 m/s)", file=sys.stderr)
-    return Grid.wide()
+        return Grid.moving()
+    print(f"warpfrs: {100 * off:.1f}% of the speeds leave the vx axis of the moving grid (20..40 m/s): "
+          f"running on moving-wide (vx 0..40 m/s)", file=sys.stderr)
+    return Grid.moving_wide()

@@ -14,7 +14,9 @@ Entity tree per event (``{event}`` is the event's name, e.g. ``cutin_v31_d3``), 
   velocities, a ``DepthImage`` of ny rows (y ascending) by nx columns (x ascending), one colour
   range for the whole recording. A 2D view draws pixel (column, row) on [column, column + 1] x
   [row, row + 1] of the image's space, so through the transform cell (ix, iy) covers its
-  x.step x y.step box centred at origin + (x.centres[ix], y.centres[iy]), under the boxes.
+  x.step x y.step box centred at origin + (x.centres[ix], y.centres[iy]), under the boxes. On a
+  moving grid each step's entity carries its own shift, drift k dt in cells, so that the cells
+  are where the moving frame is at t + k dt.
   (``GridMap`` places a grid in metres as well, but as a 3D scene element; the road view is 2D.)
 - ``{event}/p_col/{approach}``: P_col per t. ``{event}/p_col/threshold``: the 20% line, one column
   of two values at the event's first and last assessment time (the viewer's plots skip static
@@ -108,12 +110,18 @@ def log_grid_frame(rec, event_name: str, grid, origin) -> None:
                                                 scale=[grid.x.step, grid.y.step, 1.0]))
 
 
-def log_reach_sets(rec, event_name: str, approach: str, frs_t: np.ndarray, vmax: float) -> None:
-    """``frs_t`` (K+1, nx, ny): steps 1..K as (ny, nx) images in cells of the grid frame."""
+def log_reach_sets(rec, event_name: str, approach: str, frs_t: np.ndarray, vmax: float, grid=None,
+                   drift=(0.0, 0.0)) -> None:
+    """``frs_t`` (K+1, nx, ny): steps 1..K as (ny, nx) images in cells of the grid frame, each
+    shifted by where a frame moving at ``drift`` (m/s) on ``grid`` is at that step (none on a
+    road-fixed grid)."""
     for k in range(1, frs_t.shape[0]):
         image = np.ascontiguousarray(frs_t[k].T, dtype=np.float32)
-        rec.log(f"{event_name}/frs/{approach}/step_{k}",
-                rr.DepthImage(image, colormap=COLORMAP, depth_range=[0.0, vmax]))
+        steps = (1.0, 1.0) if grid is None else (grid.x.step, grid.y.step)
+        shift = np.asarray(drift, dtype=float) * k * DT / steps    # cells
+        path = f"{event_name}/frs/{approach}/step_{k}"
+        rec.log(path, rr.Transform3D(translation=[shift[0], shift[1], 0.0]))
+        rec.log(path, rr.DepthImage(image, colormap=COLORMAP, depth_range=[0.0, vmax]))
 
 
 def log_collision_probability(rec, event_name: str, approach: str, value: float) -> None:
@@ -136,7 +144,8 @@ def log_run(rec, event, result, grid, vmax: float) -> None:
         log_grid_frame(rec, name, grid, result.origin[i])
         for approach, p_col in result.p_col.items():
             if approach in result.frs and np.isfinite(p_col[i]):
-                log_reach_sets(rec, name, approach, result.frs[approach][i], vmax)
+                log_reach_sets(rec, name, approach, result.frs[approach][i], vmax, grid,
+                               (0.0, 0.0) if result.drift is None else result.drift[i])
             log_collision_probability(rec, name, approach, p_col[i])
 
 

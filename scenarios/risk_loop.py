@@ -34,8 +34,9 @@ def assessment_times(crash_time: float) -> np.ndarray:
 
 
 def make_engine(device: str, grid: Grid = None) -> Engine:
-    """The engine of a whole run: paper grid (unless given), inputs and constraints, split mapping."""
-    return Engine(grid or Grid.paper(), Inputs.paper(), Constraints(), DT, "split", device)
+    """The engine of a whole run: the product's moving grid (unless given), the paper's inputs
+    and constraints, the split mapping."""
+    return Engine(grid or Grid.moving(), Inputs.paper(), Constraints(), DT, "split", device)
 
 
 def features(event, times) -> dict:
@@ -60,7 +61,8 @@ class LoopResult:
     """P_col per assessment time for each approach ("predicted", "markov", "markov_measured").
 
     ``frs[name]`` (T, K+1, nx, ny) holds the position marginals when kept (else absent); ``origin``
-    (T, 2) m is the other car's road-frame position at t (the grid frame's origin); ``seconds`` the
+    (T, 2) m is the other car's road-frame position at t (the grid frame's origin), ``drift`` (T, 2)
+    m/s the grid frame's velocity (zero on a road-fixed grid; see ``frame_origin``); ``seconds`` the
     engine time per approach; NaN marks times skipped after the threshold was crossed."""
 
     times: np.ndarray
@@ -69,9 +71,14 @@ class LoopResult:
     p_step: dict
     maneuvers: np.ndarray        # (T, 3) P(keep, left, right)
     origin: np.ndarray
+    drift: np.ndarray = None
     frs: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
     calls: dict = field(default_factory=dict)
+
+    def frame_origin(self, index: int, step: int) -> np.ndarray:
+        """Where the grid frame of assessment ``index`` is at FRS step ``step``: (2,) m, road frame."""
+        return self.origin[index] + (0.0 if self.drift is None else self.drift[index] * step * DT)
 
     def t20(self, name: str):
         """First assessment time (s) whose P_col exceeds the threshold, None if none does."""
@@ -117,7 +124,7 @@ class RiskLoop:
         names = self.names
         result = LoopResult(times, crash, {n: np.full(len(times), np.nan) for n in names},
                             {n: np.full((len(times), STEPS), np.nan) for n in names}, prediction.probs,
-                            event.other(times).position)
+                            event.other(times).position, self.engine.grid.drift(event.other(times).velocity)[0])
         if self.keep_frs:
             g = self.engine.grid
             result.frs = {n: np.zeros((len(times), STEPS + 1, g.x.n, g.y.n), np.float32) for n in names}

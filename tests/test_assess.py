@@ -215,7 +215,8 @@ def test_outputs_of_the_cutin(cutin, tmp_path):
         rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
     root = "/recording_01_ego_1"
     assert rows[f"{root}/world/vehicles"] == rows[f"{root}/world/ego_plan"] == 34
-    assert rows[f"{root}/vehicle_2/frs/predicted/step_{K}"] == 24 and rows[f"{root}/world/lanes"] == 1
+    # per assessed time the step's shift (its moving frame at t + K dt) and its image
+    assert rows[f"{root}/vehicle_2/frs/predicted/step_{K}"] == 2 * 24 and rows[f"{root}/world/lanes"] == 1
     assert rows[f"{root}/vehicle_2/p_col/markov"] == 24 + 1           # and the static series name
 
 

@@ -180,3 +180,33 @@ def test_sweep_figure(pairs, tmp_path):
     assert ax.get_title().startswith("cut-in sweep")
     labels = [text.get_text() for text in fig.legends[0].get_texts()]
     assert len(labels) == 3 * 2 and "Markov baseline (measured input), v_diff 4 m/s" in labels
+
+
+def test_heatmaps_of_a_moving_grid_follow_its_frame(tmp_path):
+    """On a moving grid each step's image carries its own shift, drift k dt in cells: through both
+    transforms the likeliest cell lands where the engine puts it, on the other car at t + 2 s."""
+    from scenarios.rerun_log import write_recording
+
+    grid = Grid(Axis(-10.0, 10.0, 2.0, "grid.x"), Axis(-4.0, 5.0, 1.0, "grid.y"), GRID.vx, GRID.vy, "moving")
+    loop = risk_loop.RiskLoop(risk_loop.make_engine("cpu", grid), RecordingPredictor(), ("predicted",), keep_frs=True)
+    event = CutIn(v_ego=31.0, v_diff=3.0)
+    result = loop.run(event)
+    assert np.all(result.drift[:, 0] > 26.0)
+    path = str(tmp_path / "moving.rrd")
+    write_recording(path, [(event, result)], grid)
+    rows = read_rows(path)
+    frame = {t: v[0] for t, v in at_times(rows[f"/{event.name}/frs"], "Transform3D:translation").items()}
+    step_rows = rows[f"/{event.name}/frs/predicted/step_{K}"]
+    shift = {t: v[0] for t, v in at_times(step_rows, "Transform3D:translation").items()}
+    buffers = at_times(step_rows, "DepthImage:buffer")
+    for i, t in enumerate(np.round(result.times, 6)):
+        expected = result.drift[i] * K * risk_loop.DT / (grid.x.step, grid.y.step)
+        assert np.allclose(shift[t][:2], expected, atol=1e-5)
+        image = np.frombuffer(bytes(buffers[t][0]), np.float32).reshape(grid.y.n, grid.x.n)
+        row, col = np.unravel_index(np.argmax(image), image.shape)
+        hot = np.array(frame[t][:2]) + (np.array([col, row]) + np.array(shift[t][:2]) + 0.5) * (grid.x.step,
+                                                                                                grid.y.step)
+        ix, iy = np.unravel_index(np.argmax(result.frs["predicted"][i, K]), (grid.x.n, grid.y.n))
+        assert np.allclose(hot, result.frame_origin(i, K) + (grid.x.centres[ix], grid.y.centres[iy]), atol=1e-4)
+        gap = np.abs(hot - event.other(t + K * risk_loop.DT).position[0])
+        assert np.all(gap < (np.array([event.length, event.width]) + (grid.x.step, grid.y.step)) / 2)
