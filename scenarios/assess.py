@@ -20,6 +20,9 @@ t = frame / frame rate.
 - Outcome: whether the two boxes overlap (``warpfrs.collision``'s rule) at a recorded frame in
   (t, t + 2 s]; unknown when the neighbour's 2 s future is not all recorded.
 
+Scale-out (``scenarios.execution``): each (recording, ego) is a unit (``units``), whose result is
+its JSON ``record``; ``totals`` sums several.
+
 No neighbour in reach is a result, not an error: an assessment with no rows.
 """
 from dataclasses import dataclass
@@ -29,6 +32,7 @@ import numpy as np
 from predictor.constants import FUTURE_EVERY, HISTORY
 from predictor.data.features import build_features
 from predictor.data.samples import Scene, frames_per_step
+from scenarios import execution
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
 from scenarios.plots import DPI, LABELS, LEVEL
@@ -121,23 +125,34 @@ def find_ego(scenes, spec: str) -> tuple:
     return hits[0]
 
 
+def assessment_index(scene: Scene, k: int, start: float = -np.inf, stop: float = np.inf) -> np.ndarray:
+    """Indices into track ``k`` of ``scene`` of its assessment times between ``start`` and ``stop`` (s)."""
+    track = scene.tracks[k]
+    rate = scene.recording.frame_rate
+    index = np.arange(max(len(track.frame) - STEPS * FUTURE_EVERY * frames_per_step(scene.recording), 0))
+    t = track.frame[index] / rate
+    return index[(track.frame[index] % round(EVERY * rate) == 0) & (t >= start - 1e-9) & (t <= stop + 1e-9)]
+
+
+def check_times(scene: Scene, k: int, index: np.ndarray, start: float, stop: float) -> None:
+    """InputError when track ``k`` has no assessment time (``index`` empty)."""
+    if not len(index):
+        track, rate = scene.tracks[k], scene.recording.frame_rate
+        span = "" if np.isinf(start) and np.isinf(stop) else f" between {start:g} and {stop:g} s"
+        raise InputError(f"ego: vehicle {track.id} of recording {scene.recording.id} has no assessment time{span} "
+                         f"(it needs 2 s of recorded future; it is observed {track.frame[0] / rate:.2f} .. "
+                         f"{track.frame[-1] / rate:.2f} s)")
+
+
 def select(scenes, ego: str, start: float = -np.inf, stop: float = np.inf) -> Selection:
     """The assessment times of the vehicle ``ego`` (``find_ego``) between ``start`` and ``stop`` (s)
     and its neighbours at each; InputError when it has no such time."""
     s, k = find_ego(scenes, ego)
     scene = scenes[s]
     track = scene.tracks[k]
-    d = frames_per_step(scene.recording)
-    rate = scene.recording.frame_rate
-    back, ahead = (HISTORY - 1) * d, STEPS * FUTURE_EVERY * d
-    index = np.arange(max(len(track.frame) - ahead, 0))
-    t = track.frame[index] / rate
-    index = index[(track.frame[index] % round(EVERY * rate) == 0) & (t >= start - 1e-9) & (t <= stop + 1e-9)]
-    if not len(index):
-        span = "" if np.isinf(start) and np.isinf(stop) else f" between {start:g} and {stop:g} s"
-        raise InputError(f"ego: vehicle {track.id} of recording {scene.recording.id} has no assessment time{span} "
-                         f"(it needs 2 s of recorded future; it is observed {track.frame[0] / rate:.2f} .. "
-                         f"{track.frame[-1] / rate:.2f} s)")
+    back = (HISTORY - 1) * frames_per_step(scene.recording)
+    index = assessment_index(scene, k, start, stop)
+    check_times(scene, k, index, start, stop)
     rows = []
     for n, i in enumerate(index):
         frame, here = track.frame[i], track.position[i]
@@ -146,7 +161,8 @@ def select(scenes, ego: str, start: float = -np.inf, stop: float = np.inf) -> Se
             if (m >= back and abs(other.position[m, 0] - here[0]) < REACH_X
                     and abs(int(other.lane[m]) - int(track.lane[i])) <= LANES_ASIDE):
                 rows.append((n, j, m))
-    return Selection(scene, k, track.frame[index] / rate, index, np.array(rows, dtype=np.int64).reshape(-1, 3))
+    return Selection(scene, k, track.frame[index] / scene.recording.frame_rate, index,
+                     np.array(rows, dtype=np.int64).reshape(-1, 3))
 
 
 def predictor_inputs(scene: Scene, rows: np.ndarray) -> dict:
@@ -246,23 +262,103 @@ def summary(a: Assessment) -> dict:
     return out
 
 
-def describe(a: Assessment) -> list:
-    """The summary as printed lines."""
-    s, ego = summary(a), a.ego
-    times = a.selection.times
-    head = (f"recording {ego.recording}, ego vehicle {ego.id}: {count(len(times), 'assessment time')} "
+def describe(rec: dict) -> list:
+    """The summary of one (recording, ego) as printed lines, from its ``record``."""
+    s, times = rec["summary"], rec["times"]
+    head = (f"recording {rec['recording']}, ego vehicle {rec['ego']}: {count(len(times), 'assessment time')} "
             f"{times[0]:.2f} .. {times[-1]:.2f} s")
-    if not len(a.rows):
-        why = f"{a.skipped} neighbour-times skipped, speed off the grid" if a.skipped else REACH
+    skipped = s["skipped_off_grid"]
+    if not s["assessments"]:
+        why = f"{skipped} neighbour-times skipped, speed off the grid" if skipped else REACH
         return [f"no neighbours assessed for {head} ({why})"]
     lines = [f"{head}; {count(s['neighbours'], 'neighbour')} assessed ({s['assessments']} neighbour-times, "
-             f"{a.skipped} skipped: speed off the grid)"]
-    for name in a.names:
+             f"{skipped} skipped: speed off the grid)"]
+    for name in rec["approaches"]:
         top, alarm = s["max_p_col"][name], s["alarms"][name]
         first = f", first at {alarm['first_time']:.2f} s, vehicles {alarm['vehicles']}" if alarm["assessments"] else ""
         lines.append(f"  {name:<16} max P_col {100 * top['p_col']:5.1f}% (vehicle {top['vehicle']} at "
                      f"{top['time']:.2f} s); alarms (P_col > {LEVEL}): {alarm['assessments']}{first}")
     return lines
+
+
+def totals(records: list) -> dict:
+    """The summary of several (recording, ego) ``record``s: counts, overlaps seen, and per approach the
+    alarms (P_col > THRESHOLD), those with an overlap, the egos with one, and the largest P_col."""
+    summaries = [r["summary"] for r in records]
+    out = {"egos": len(records), "recordings": len({r["recording"] for r in records}),
+           "assessment_times": sum(len(r["times"]) for r in records),
+           "neighbour_times": sum(s["assessments"] for s in summaries),
+           "skipped_off_grid": sum(s["skipped_off_grid"] for s in summaries),
+           "overlaps": sum(flag is True for r in records for n in r["neighbours"].values() for flag in n["overlap"]),
+           "approaches": {}}
+    for name in records[0]["approaches"]:
+        alarms = [s["alarms"][name] for s in summaries]
+        tops = [dict(s["max_p_col"][name], recording=r["recording"], ego=r["ego"])
+                for r, s in zip(records, summaries) if s["max_p_col"][name] is not None]
+        out["approaches"][name] = {"alarms": sum(a["assessments"] for a in alarms),
+                                   "with_overlap": sum(a["with_overlap"] for a in alarms),
+                                   "egos_alarmed": sum(a["assessments"] > 0 for a in alarms),
+                                   "max_p_col": max(tops, key=lambda top: top["p_col"], default=None)}
+    return out
+
+
+def describe_totals(t: dict) -> list:
+    """``totals`` as printed lines."""
+    lines = [f"{count(t['egos'], 'ego')} in {count(t['recordings'], 'recording')}: {t['assessment_times']} assessment "
+             f"times, {t['neighbour_times']} neighbour-times assessed ({t['skipped_off_grid']} skipped: speed off the "
+             f"grid), {t['overlaps']} with the boxes overlapping within 2 s"]
+    for name, a in t["approaches"].items():
+        top = a["max_p_col"]
+        where = "" if top is None else (f"; max P_col {100 * top['p_col']:5.1f}% (recording {top['recording']}, ego "
+                                        f"{top['ego']}, vehicle {top['vehicle']} at {top['time']:.2f} s)")
+        lines.append(f"  {name:<16} alarms (P_col > {LEVEL}): {a['alarms']} ({a['with_overlap']} with an overlap), "
+                     f"{count(a['egos_alarmed'], 'ego')} with one{where}")
+    return lines
+
+
+def egos(scenes, specs, start: float = -np.inf, stop: float = np.inf) -> list:
+    """(scene number, track number) of every ego of ``specs``: vehicle ids or REC:ID (``find_ego``), or
+    the one word ``all``: every vehicle with an assessment time between ``start`` and ``stop`` (s);
+    InputError for a named one without."""
+    specs = list(specs)
+    if "all" in specs:
+        if len(specs) > 1:
+            raise InputError("ego: 'all' stands alone")
+        found = [(s, k) for s, scene in enumerate(scenes) for k in range(len(scene.tracks))
+                 if len(assessment_index(scene, k, start, stop))]
+        if not found:
+            raise InputError("ego: no vehicle has an assessment time (2 s of recorded future) in this window")
+        return found
+    found = list(dict.fromkeys(find_ego(scenes, spec) for spec in specs))
+    for s, k in found:
+        check_times(scenes[s], k, assessment_index(scenes[s], k, start, stop), start, stop)
+    return found
+
+
+def evaluate(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str,
+             keep_frs: bool = False, progress: bool = False) -> Assessment:
+    """``assess`` of the ego ``ego`` (REC:ID) with this process's recordings of ``folders``, predictor
+    and engine of ``models`` (a ``scenarios.execution.Models``), each built once per process."""
+    selection = select(execution.scenes(folders), ego, start, stop)
+    predictor = models.load_predictor() if "predicted" in names else None
+    return assess(selection, predictor, models.engine(), names, collision, keep_frs=keep_frs, progress=progress)
+
+
+def unit(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str) -> dict:
+    """An assess unit (``scenarios.execution``): the ``record`` of one (recording, ego)."""
+    return record(evaluate(models, folders, ego, start, stop, names, collision))
+
+
+def units(scenes, chosen: list, folders: tuple, models, start: float, stop: float, names: tuple,
+          collision: str) -> list:
+    """A ``unit`` per (scene number, track number) of ``chosen`` (``egos``) of the recordings ``scenes``
+    read from ``folders`` (absolute paths, as every worker reads them)."""
+    out = []
+    for s, k in chosen:
+        rec, vid = scenes[s].recording.id, scenes[s].tracks[k].id
+        out.append(execution.Unit(f"rec{rec:02d}_ego{vid}", unit,
+                                  (models, tuple(folders), f"{rec}:{vid}", start, stop, tuple(names), collision)))
+    return out
 
 
 def record(a: Assessment) -> dict:

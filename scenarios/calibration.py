@@ -17,6 +17,11 @@ FRS must predict without interaction:
    split by lane (same / adjacent) and maneuver (keep / lane change)).
 
 All draws come from one generator seeded by `seed`: the same arguments give the same numbers.
+
+Scale-out (`scenarios.execution`): the draws happen once, in the driver (`units`); a unit
+(`chunk_unit`) gets CHUNK vehicle-times with their ghosts and returns the forecasts of every
+approach with the outcomes, lanes, maneuvers and vehicles they are scored by, and `summarize`
+computes the scores from all units in their order: the same numbers serially and in parallel.
 """
 import time
 from dataclasses import dataclass
@@ -25,7 +30,7 @@ import numpy as np
 
 from predictor.constants import DT, FUTURE_EVERY, HORIZON, KEEP, MANEUVERS
 from predictor.data.samples import candidates, frames_per_step, sample_arrays
-from scenarios import scores
+from scenarios import execution, scores
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
 from warpfrs.collision import Vehicle, combine, half_extents
@@ -45,6 +50,10 @@ class Ghosts:
     plans: np.ndarray     # (N, G, K, 2) m, ghost centres at t + 0.4 .. t + 2.0 relative to the vehicle at t
     outcome: np.ndarray   # (N, G) bool
     adjacent: np.ndarray  # (N, G) bool: the ghost drives in a lane next to the vehicle's
+
+    def __getitem__(self, rows) -> "Ghosts":
+        """The ghosts of the vehicle-times `rows` (a slice or an index array)."""
+        return Ghosts(self.plans[rows], self.outcome[rows], self.adjacent[rows])
 
 
 def draw_vehicle_times(scenes, samples: int, lane_change_share: float, grid, rng) -> np.ndarray:
@@ -92,51 +101,102 @@ def draw_ghosts(scenes, rows: np.ndarray, ghosts: int, rng) -> Ghosts:
     return Ghosts(plans, outcome, adjacent)
 
 
-def calibrate(scenes, predictor, engine, samples: int, ghosts: int, seed: int = 0, lane_change_share: float = 0.4,
-              approaches=("predicted", "markov"), collision: str = "product", draws: int = 1000,
-              progress: bool = True) -> dict:
-    """The calibration of each approach on `scenes` (module docstring); a JSON-ready dict."""
-    from tqdm import tqdm
-
+def draw(scenes, samples: int, ghosts: int, seed: int, lane_change_share: float, grid) -> tuple:
+    """(rows, Ghosts): the vehicle-times and their ghosts, all drawn from one generator seeded by `seed`."""
     if not 0 <= lane_change_share <= 1:
         raise InputError(f"lane_change_share: must lie in [0, 1], got {lane_change_share}")
     rng = np.random.default_rng(seed)
-    rows = draw_vehicle_times(scenes, samples, lane_change_share, engine.grid, rng)
-    drawn = draw_ghosts(scenes, rows, ghosts, rng)
-    runner = Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST)
-    forecast = {name: np.zeros((len(rows), ghosts)) for name in approaches}
-    start = time.perf_counter()
-    bar = tqdm(total=len(rows), desc="vehicle-times", unit="vehicle-time", disable=not progress)
-    for c in range(0, len(rows), CHUNK):
-        part = rows[c:c + CHUNK]
-        prediction = None
-        if "predicted" in approaches:
-            prediction = predictor.predict(sample_arrays(scenes, part, progress=False))
-        tracks = [scenes[s].tracks[k] for s, k, _, _ in part]
-        states = [[0.0, 0.0, *t.velocity[i]] for t, (_, _, i, _) in zip(tracks, part)]
-        accels = [t.acceleration[i] for t, (_, _, i, _) in zip(tracks, part)]
-        boxes = [Vehicle(t.length, t.width) for t in tracks]
-        scored = runner.assess(prediction, np.arange(len(part)), states, accels, drawn.plans[c:c + CHUNK], boxes)
-        for name, (p_step, _) in scored.items():
-            forecast[name][c:c + CHUNK] = np.clip(combine(p_step, collision), 0.0, 1.0)
-        bar.update(len(part))
-    bar.close()
-    vehicles = [(scenes[s].tracks[k].recording, scenes[s].tracks[k].id) for s, k, _, _ in rows]
+    rows = draw_vehicle_times(scenes, samples, lane_change_share, grid, rng)
+    return rows, draw_ghosts(scenes, rows, ghosts, rng)
+
+
+def make_runner(engine, approaches: tuple, collision: str) -> Approaches:
+    """The approaches of a calibration: the ghost's box, a batch of CHUNK vehicles (product) or BATCH FRS."""
+    return Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST)
+
+
+def score_chunk(scenes, predictor, runner: Approaches, rows: np.ndarray, drawn: Ghosts) -> dict:
+    """Forecasts of the ghosts `drawn` of the vehicle-times `rows` (at most CHUNK) by every approach of
+    `runner`, with what the scores need of them: the JSON-ready result of a calibration unit."""
+    before = dict(runner.seconds)
+    prediction = None
+    if "predicted" in runner.names:
+        prediction = predictor.predict(sample_arrays(scenes, rows, progress=False))
+    tracks = [scenes[s].tracks[k] for s, k, _, _ in rows]
+    states = [[0.0, 0.0, *t.velocity[i]] for t, (_, _, i, _) in zip(tracks, rows)]
+    accels = [t.acceleration[i] for t, (_, _, i, _) in zip(tracks, rows)]
+    boxes = [Vehicle(t.length, t.width) for t in tracks]
+    scored = runner.assess(prediction, np.arange(len(rows)), states, accels, drawn.plans, boxes)
+    return {"vehicles": [[int(t.recording), int(t.id)] for t in tracks], "labels": rows[:, 3].tolist(),
+            "outcome": drawn.outcome.tolist(), "adjacent": drawn.adjacent.tolist(),
+            "forecast": {name: np.clip(combine(p_step, runner.collision), 0.0, 1.0).tolist()
+                         for name, (p_step, _) in scored.items()},
+            "seconds": {name: runner.seconds[name] - before[name] for name in runner.names}}
+
+
+def chunk_unit(models, folders: tuple, approaches: tuple, collision: str, rows: np.ndarray, drawn: Ghosts) -> dict:
+    """A calibration unit (`scenarios.execution`): `score_chunk` with this process's recordings of
+    `folders`, predictor and engine of `models` (an `execution.Models`), built once per process."""
+    scenes = execution.scenes(folders)
+    predictor = models.load_predictor() if "predicted" in approaches else None
+    runner = execution.memo(make_runner, models.engine(), approaches, collision)
+    return score_chunk(scenes, predictor, runner, rows, drawn)
+
+
+def units(folders, models, samples: int, ghosts: int, seed: int = 0, lane_change_share: float = 0.4,
+          approaches=("predicted", "markov"), collision: str = "product") -> list:
+    """The units of a calibration of the recordings in `folders` (absolute paths, as every worker
+    reads them) on `models.grid`: the draws, once, here; a `chunk_unit` per CHUNK vehicle-times."""
+    rows, drawn = draw(execution.scenes(folders), samples, ghosts, seed, lane_change_share, models.grid)
+    return [execution.Unit(f"vehicle-times-{c:05d}", chunk_unit, (models, tuple(folders), tuple(approaches),
+                                                                  collision, rows[c:c + CHUNK], drawn[c:c + CHUNK]))
+            for c in range(0, len(rows), CHUNK)]
+
+
+def summarize(parts: list, config: dict, approaches, draws: int, seconds: float) -> dict:
+    """The calibration record (scores per approach) from the unit results `parts`, in their order;
+    `config` the run's settings (its seed also seeds the bootstrap)."""
+    labels = np.array([label for part in parts for label in part["labels"]], dtype=np.int64)
+    outcome = np.array([row for part in parts for row in part["outcome"]], dtype=bool).reshape(len(labels), -1)
+    adjacent = np.array([row for part in parts for row in part["adjacent"]], dtype=bool).reshape(outcome.shape)
+    vehicles = np.array([v for part in parts for v in part["vehicles"]], dtype=np.int64).reshape(-1, 2)
+    ghosts = outcome.shape[1]
     groups = np.repeat(np.unique(vehicles, axis=0, return_inverse=True)[1].ravel(), ghosts)
-    maneuver = np.repeat(np.where(rows[:, 3] == KEEP, "keep", "lane_change"), ghosts)
-    strata = {"lane": np.where(drawn.adjacent.ravel(), "adjacent", "same"), "maneuver": maneuver}
-    y = drawn.outcome.ravel().astype(float)
-    out = {"config": {"samples": int(len(rows)), "ghosts": ghosts, "seed": seed, "lane_change_share": lane_change_share,
-                      "collision": collision, "grid": engine.grid.as_dict(), "device": engine.device,
-                      "dx0": DX0, "dv": DV},
+    maneuver = np.repeat(np.where(labels == KEEP, "keep", "lane_change"), ghosts)
+    strata = {"lane": np.where(adjacent.ravel(), "adjacent", "same"), "maneuver": maneuver}
+    y = outcome.ravel().astype(float)
+    out = {"config": dict(config, samples=int(len(labels))),
            "counts": {"ghosts": int(y.size), "collisions": int(y.sum()),
-                      "lane_changes": {m: int((rows[:, 3] == i).sum()) for i, m in enumerate(MANEUVERS)}},
-           "seconds": round(time.perf_counter() - start, 2),
+                      "lane_changes": {m: int((labels == i).sum()) for i, m in enumerate(MANEUVERS)}},
+           "seconds": round(seconds, 2),
            "approaches": {}}
     for name in approaches:
-        summary = scores.summary(forecast[name].ravel(), y, groups=groups, strata=strata, draws=draws, seed=seed)
-        summary["seconds"] = round(runner.seconds[name], 2)
-        summary["ghosts_per_second"] = round(y.size / max(runner.seconds[name], 1e-9), 1)
+        forecast = np.array([row for part in parts for row in part["forecast"][name]], dtype=np.float64)
+        busy = sum(part["seconds"][name] for part in parts)
+        summary = scores.summary(forecast.ravel(), y, groups=groups, strata=strata, draws=draws, seed=config["seed"])
+        summary["seconds"] = round(busy, 2)
+        summary["ghosts_per_second"] = round(y.size / max(busy, 1e-9), 1)
         out["approaches"][name] = summary
     return out
 
+
+def settings(samples: int, ghosts: int, seed: int, lane_change_share: float, collision: str, grid, device: str) -> dict:
+    """The `config` of a calibration record."""
+    return {"samples": samples, "ghosts": ghosts, "seed": seed, "lane_change_share": lane_change_share,
+            "collision": collision, "grid": grid.as_dict(), "device": device, "dx0": DX0, "dv": DV}
+
+
+def calibrate(scenes, predictor, engine, samples: int, ghosts: int, seed: int = 0, lane_change_share: float = 0.4,
+              approaches=("predicted", "markov"), collision: str = "product", draws: int = 1000,
+              progress: bool = True) -> dict:
+    """The calibration of each approach on `scenes` (module docstring) in this process, with these
+    objects; a JSON-ready dict (`units` splits the same work for `scenarios.execution`)."""
+    from tqdm import tqdm
+
+    rows, drawn = draw(scenes, samples, ghosts, seed, lane_change_share, engine.grid)
+    runner = make_runner(engine, approaches, collision)
+    start = time.perf_counter()
+    parts = [score_chunk(scenes, predictor, runner, rows[c:c + CHUNK], drawn[c:c + CHUNK])
+             for c in tqdm(range(0, len(rows), CHUNK), desc="vehicle-time chunks", unit="chunk", disable=not progress)]
+    config = settings(samples, ghosts, seed, lane_change_share, collision, engine.grid, engine.device)
+    return summarize(parts, config, approaches, draws, time.perf_counter() - start)

@@ -5,6 +5,7 @@ lazily.
 """
 import numpy as np
 
+from scenarios.execution import add_arguments as add_execution_args
 from warpfrs.cli import add_collision, add_device, command_parser, flags_for
 
 
@@ -43,6 +44,7 @@ def _sweep_parser(s) -> None:
     s.add_argument("--plot-twins", help="write the mean warning time against the share of twins alarmed, a point "
                                         "per threshold and a curve per approach, to OUT.png (needs --twins; "
                                         "--plot keeps the warning time per event)")
+    add_execution_args(s)
     s.set_defaults(func=_sweep)
 
 
@@ -75,10 +77,12 @@ def _assess_parser(a) -> None:
                 "the ego's recorded future at t + 0.4 .. t + 2.0 s, per approach. A neighbour whose speed is "
                 "off the grid is skipped and counted. No neighbour in reach is not an error: the run says so "
                 "in one line and writes empty results.")
-    a.add_argument("--recording", required=True, metavar="DIR", help="folder of highD-format recordings")
-    a.add_argument("--ego", required=True, metavar="ID",
-                   help="the ego's vehicle id; REC:ID (recording id, vehicle id) when several recordings of "
-                        "the folder have that id")
+    a.add_argument("--recording", required=True, nargs="+", metavar="DIR",
+                   help="folders of highD-format recordings (recording ids unique across them)")
+    a.add_argument("--ego", required=True, nargs="+", metavar="ID",
+                   help="the egos' vehicle ids, each REC:ID (recording id, vehicle id) when several recordings "
+                        "have that id; or all: every vehicle with an assessment time. Each (recording, ego) is "
+                        "a unit; --plot and --rerun need a single one")
     a.add_argument("--from", dest="start", type=float, default=-np.inf, metavar="T",
                    help="first assessment time, s of the recording (frame / frame rate; default: the first)")
     a.add_argument("--to", dest="stop", type=float, default=np.inf, metavar="T",
@@ -87,6 +91,7 @@ def _assess_parser(a) -> None:
                    help="comma-separated: predicted, markov, markov_measured (default predicted,markov)")
     _recording_args(a)
     _common_args(a)
+    add_execution_args(a)
     a.set_defaults(func=_assess)
 
 
@@ -116,6 +121,7 @@ def _calibrate_parser(c) -> None:
     _recording_args(c)
     c.add_argument("--draws", type=int, default=1000, help="bootstrap draws for the 95%% intervals (default 1000)")
     _common_args(c, outputs=("json", "plot"))
+    add_execution_args(c)
     c.set_defaults(func=_calibrate)
 
 
@@ -252,37 +258,42 @@ def _sweep(args) -> int:
 
 def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_lead=None, twins=()) -> int:
     """Run ``events`` and their non-crash ``twins`` (``scenarios.sweep.Twin``), print, write the outputs.
-    Without twins each approach stops at its first 20% crossing unless a recording keeps every FRS."""
+    Without twins each approach stops at its first 20% crossing unless a recording keeps every FRS.
+    Each event with its twins is a unit of ``scenarios.execution``; a Rerun recording keeps every
+    FRS, so it runs here, serially."""
     import time
 
-    from scenarios import sweep
+    from scenarios import execution, sweep
+    from scenarios.approaches import MARKOV_STARTS
+    from warpfrs import Grid
+    from warpfrs.errors import InputError
 
     for event in events:
         event.crash_time()
-    loop = _loop(args, inits, keep_frs=bool(args.rerun), stop_above=not (args.rerun or twins), grid=grid)
+    options = execution.Options.from_args(args)
+    if args.rerun and (options.parallel or options.out is not None):
+        raise InputError("--rerun: keeps every FRS in this process; drop --workers, --cluster and --out")
     start = time.perf_counter()
-    runs = sweep.run_events(loop, list(events) + list(twins))
+    report = execution.Report({})
+    if args.rerun:
+        loop = _loop(args, inits, keep_frs=True, grid=grid)
+        runs = sweep.run_events(loop, list(events) + list(twins))
+        pairs, twin_pairs = runs[:len(events)], runs[len(events):]
+    else:
+        models = _models(args, grid or Grid.paper(), options)
+        markov = tuple(name for name, init in MARKOV_STARTS.items() if init in inits)
+        stop_above = not twins
+        config = {"command": "sweep", "title": title, "approaches": markov, "collision": args.collision,
+                  "stop_above": stop_above, "grid": models.grid.as_dict(), "predictor": models.predictor}
+        units = sweep.units(events, twins, models, markov, args.collision, stop_above)
+        report = execution.run(units, config, options, "events")
+        pairs, twin_pairs = sweep.unit_runs(units, report.results)
     seconds = time.perf_counter() - start
-    pairs, twin_pairs = runs[:len(events)], runs[len(events):]
-    record = sweep.sweep_record(pairs)
-    names = list(pairs[0][1].p_col)
-    record["seconds"] = round(seconds, 1)
-    record["ms_per_assessment"] = {
-        n: round(1e3 * sum(r.seconds[n] for _, r in runs) / max(sum(r.calls[n] for _, r in runs), 1), 1)
-        for n in names}
-    if twins:
-        record.update(sweep.twins_record(pairs, twin_pairs))
-    print(f"{title}: {len(pairs)} events" + (f" and {len(twin_pairs)} twins" if twins else "") + f" in {seconds:.0f} s")
-    print(f"  events crossing 20%: {record['crossed']}")
-    for key in ("mean_lead", "mean_lead_measured"):
-        if key in record:
-            value = record[key]
-            text = "n/a" if value is None else f"{value:+.2f} s"
-            paper = f" (the paper: {paper_lead} s)" if paper_lead is not None and key == "mean_lead" else ""
-            print(f"  {key}: {text}{paper}")
-    if twins:
-        print(sweep.format_twins(record))
-    print("  ms per assessment: " + ", ".join(f"{n} {v}" for n, v in record["ms_per_assessment"].items()))
+    if pairs:
+        record = _print_sweep(pairs, twin_pairs, title, seconds, paper_lead)
+    status = report.finish("sweep", options.out)
+    if status:
+        return status
     plot_twins = getattr(args, "plot_twins", None)
     if args.json:
         sweep.write_json(args.json, record)
@@ -302,6 +313,55 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def _print_sweep(pairs, twin_pairs, title, seconds, paper_lead) -> dict:
+    """Print a sweep's summary; its JSON record."""
+    from scenarios import sweep
+
+    runs = pairs + twin_pairs
+    record = sweep.sweep_record(pairs)
+    names = list(pairs[0][1].p_col)
+    record["seconds"] = round(seconds, 1)
+    record["ms_per_assessment"] = {
+        n: round(1e3 * sum(r.seconds[n] for _, r in runs) / max(sum(r.calls[n] for _, r in runs), 1), 1)
+        for n in names}
+    if twin_pairs:
+        record.update(sweep.twins_record(pairs, twin_pairs))
+    print(f"{title}: {len(pairs)} events" + (f" and {len(twin_pairs)} twins" if twin_pairs else "")
+          + f" in {seconds:.0f} s")
+    print(f"  events crossing 20%: {record['crossed']}")
+    for key in ("mean_lead", "mean_lead_measured"):
+        if key in record:
+            value = record[key]
+            text = "n/a" if value is None else f"{value:+.2f} s"
+            paper = f" (the paper: {paper_lead} s)" if paper_lead is not None and key == "mean_lead" else ""
+            print(f"  {key}: {text}{paper}")
+    if twin_pairs:
+        print(sweep.format_twins(record))
+    print("  ms per assessment: " + ", ".join(f"{n} {v}" for n, v in record["ms_per_assessment"].items()))
+    return record
+
+
+def _models(args, grid, options):
+    """The recipes of the engine on ``grid`` and the predictor (``scenarios.execution.Models``) of a
+    command run in units. The device is checked, and auto announced, here; on a cluster each worker
+    resolves it (``execution.process_device``), and the parallel workers get it as asked."""
+    import os
+
+    from predictor.api import DEFAULT_A, DEFAULT_LC
+    from scenarios.execution import Models, Recipe
+    from warpfrs.device import resolve_device
+    from warpfrs.errors import InputError
+
+    checkpoints = []
+    for flag, path in (("--lc-lstm", args.lc_lstm or DEFAULT_LC), ("--a-lstm", args.a_lstm or DEFAULT_A)):
+        if not os.path.isfile(path):
+            raise InputError(f"{flag} {path}: no such file")
+        checkpoints.append(os.path.abspath(path))
+    device = args.device if options.cluster is not None else resolve_device(args.device)
+    return Models(args.device if options.parallel else device, Recipe("predictor.api:Predictor.load",
+                                                                      tuple(checkpoints)), grid)
 
 
 def _numbers(text: str, flag: str) -> list:
@@ -343,31 +403,48 @@ def _traffic(args) -> int:
 
 
 def _calibrate(args) -> int:
-    """Handler of `warpfrs calibrate`: ghost egos on recordings, scores per approach."""
+    """Handler of `warpfrs calibrate`: ghost egos on recordings, scores per approach; a unit of
+    ``scenarios.execution`` per chunk of vehicle-times."""
     _check_outputs(args)
-    from predictor.data.samples import load_scenes
-    from scenarios import scores
+    import os
+    import time
+
+    from scenarios import calibration, execution, scores
     from scenarios.approaches import parse_approaches
-    from scenarios.calibration import calibrate
     from scenarios.grids import select_grid
     from scenarios.sweep import write_json
     from warpfrs.values import integer
 
+    options = execution.Options.from_args(args)
+    folders = tuple(os.path.abspath(folder) for folder in args.folders)
     with flags_for("samples", "ghosts", "draws", "approaches", "lane_change_share"):
         samples, ghosts = integer(args.samples, "samples"), integer(args.ghosts, "ghosts")
         draws = integer(args.draws, "draws")
         approaches = parse_approaches(args.approaches)
-        scenes = load_scenes(args.folders)
+        scenes = execution.scenes(folders)
         grid = select_grid(args.grid, np.concatenate([t.velocity for s in scenes for t in s.tracks]))
-        loop = _loop(args, (), keep_frs=False, grid=grid)
-        result = calibrate(scenes, loop.predictor, loop.engine, samples, ghosts, args.seed, args.lane_change_share,
-                           approaches, args.collision, draws)
-    counts = result["counts"]
-    print(f"calibration: {result['config']['samples']} vehicle-times x {ghosts} ghosts = {counts['ghosts']} "
-          f"({counts['collisions']} collisions), {args.collision} rule, {result['seconds']:.0f} s")
-    print(scores.format_summary(result["approaches"]))
-    for name, summary in result["approaches"].items():
-        print(f"  {name}: {summary['ghosts_per_second']} ghosts/s")
+        models = _models(args, grid, options)
+        units = calibration.units(folders, models, samples, ghosts, args.seed, args.lane_change_share, approaches,
+                                  args.collision)
+    config = {"command": "calibrate", "folders": folders, "samples": samples, "ghosts": ghosts, "seed": args.seed,
+              "lane_change_share": args.lane_change_share, "approaches": approaches, "collision": args.collision,
+              "grid": grid.as_dict(), "predictor": models.predictor, "chunk": calibration.CHUNK}
+    start = time.perf_counter()
+    report = execution.run(units, config, options, "vehicle-time chunks")
+    if report.results:
+        settings = calibration.settings(samples, ghosts, args.seed, args.lane_change_share, args.collision, grid,
+                                        models.device)
+        result = calibration.summarize(list(report.results.values()), settings, approaches, draws,
+                                       time.perf_counter() - start)
+        counts = result["counts"]
+        print(f"calibration: {result['config']['samples']} vehicle-times x {ghosts} ghosts = {counts['ghosts']} "
+              f"({counts['collisions']} collisions), {args.collision} rule, {result['seconds']:.0f} s")
+        print(scores.format_summary(result["approaches"]))
+        for name, summary in result["approaches"].items():
+            print(f"  {name}: {summary['ghosts_per_second']} ghosts/s")
+    status = report.finish("calibrate", options.out)
+    if status:
+        return status
     if args.json:
         write_json(args.json, result)
     if args.plot:
@@ -382,10 +459,12 @@ def _calibrate(args) -> int:
 
 
 def _assess(args) -> int:
-    """Handler of `warpfrs assess`: the risk loop over the neighbours of one recorded ego."""
+    """Handler of `warpfrs assess`: the risk loop over the neighbours of recorded egos, a unit of
+    ``scenarios.execution`` per (recording, ego); a figure or Rerun recording of one, drawn here."""
     _check_outputs(args)
-    from predictor.data.samples import load_scenes
-    from scenarios import assess
+    import os
+
+    from scenarios import assess, execution
     from scenarios.approaches import parse_approaches
     from scenarios.grids import select_grid
     from scenarios.sweep import write_json
@@ -393,19 +472,44 @@ def _assess(args) -> int:
 
     if args.start > args.stop:
         raise InputError(f"--from: {args.start:g} s is after --to {args.stop:g} s")
+    options = execution.Options.from_args(args)
+    folders = tuple(os.path.abspath(folder) for folder in args.recording)
     with flags_for("ego", "approaches"):
         approaches = parse_approaches(args.approaches)
         try:
-            scenes = load_scenes([args.recording])
+            scenes = execution.scenes(folders)
         except InputError as exc:
             raise InputError(f"--recording {exc}") from None
-        selection = assess.select(scenes, args.ego, args.start, args.stop)
-    loop = _loop(args, (), keep_frs=False, grid=select_grid(args.grid, selection.velocity))
-    result = assess.assess(selection, loop.predictor, loop.engine, approaches, args.collision,
-                           keep_frs=bool(args.rerun), progress=True)
-    print("\n".join(assess.describe(result)))
+        chosen = assess.egos(scenes, args.ego, args.start, args.stop)
+    drawn = bool(args.plot or args.rerun)
+    if drawn and (len(chosen) > 1 or options.parallel or options.out is not None):
+        raise InputError(f"--plot, --rerun: drawn here for one (recording, ego), not {len(chosen)}; drop --workers, "
+                         f"--cluster and --out")
+    carriageways = sorted({s for s, _ in chosen})
+    grid = select_grid(args.grid, np.concatenate([t.velocity for s in carriageways for t in scenes[s].tracks]))
+    models = _models(args, grid, options)
+    units = assess.units(scenes, chosen, folders, models, args.start, args.stop, approaches, args.collision)
+    report = execution.Report({})
+    if drawn:
+        result = assess.evaluate(*units[0].args, keep_frs=bool(args.rerun), progress=True)
+        records = [assess.record(result)]
+    else:
+        config = {"command": "assess", "folders": folders, "from": args.start, "to": args.stop,
+                  "approaches": approaches, "collision": args.collision, "grid": grid.as_dict(),
+                  "predictor": models.predictor}
+        report = execution.run(units, config, options, "egos")
+        records = list(report.results.values())
+    if len(units) == 1 and records:
+        print("\n".join(assess.describe(records[0])))
+        output = records[0]
+    elif records:
+        output = {"assessments": records, "summary": assess.totals(records)}
+        print("\n".join(assess.describe_totals(output["summary"])))
+    status = report.finish("assess", options.out)
+    if status:
+        return status
     if args.json:
-        write_json(args.json, assess.record(result))
+        write_json(args.json, output)
     if args.plot:
         assess.figure(args.plot, result)
     if args.rerun:

@@ -26,14 +26,20 @@ assessment times (0, 0.2, ... s before the crash time). Per approach and alarm t
 The twins' alarms need every assessment time, the warning times every threshold's first crossing:
 these tables refuse runs with skipped (NaN) times (``RiskLoop(stop_above=True)``). ``t20`` keeps
 its strict P_col > 20%.
+
+Scale-out (``scenarios.execution``): each crash event with its twins is a unit (``units``), whose
+result holds the P_col series of its runs (``run_record``); ``unit_runs`` turns the results back
+into the (event, LoopResult) pairs the records above are built from.
 """
 import json
 from dataclasses import dataclass
 
 import numpy as np
 
+from scenarios import execution
 from scenarios.cutin import AbortedCutIn, CutIn, aborted_twin, wide_gap_twin
 from scenarios.rearend import RearEnd
+from scenarios.risk_loop import LoopResult, RiskLoop
 from scenarios.scores import THRESHOLDS
 from warpfrs.errors import InputError
 from warpfrs.outputs import atomic_write
@@ -98,6 +104,48 @@ def run_events(loop, events, progress: bool = True) -> list:
     from tqdm import tqdm
 
     return [(event, loop.run(event)) for event in tqdm(events, desc="events", unit="event", disable=not progress)]
+
+
+def run_record(result: LoopResult) -> dict:
+    """What the sweep's records need of a run, JSON-ready: times, crash time, P_col per approach (None
+    for a skipped time), engine seconds and calls."""
+    return {"times": result.times.tolist(), "crash_time": result.crash_time,
+            "p_col": {n: [None if np.isnan(p) else float(p) for p in v] for n, v in result.p_col.items()},
+            "seconds": result.seconds, "calls": result.calls}
+
+
+def loop_result(record: dict) -> LoopResult:
+    """The LoopResult of a ``run_record`` (no P_k, maneuvers, origins or FRS)."""
+    p_col = {n: np.array([np.nan if p is None else p for p in v], dtype=np.float64) for n, v in record["p_col"].items()}
+    return LoopResult(np.array(record["times"], dtype=np.float64), record["crash_time"], p_col, {}, None, None,
+                      seconds=record["seconds"], calls=record["calls"])
+
+
+def unit(models, approaches: tuple, collision: str, stop_above: bool, events: tuple) -> dict:
+    """A sweep unit: the ``run_record`` of each of ``events`` (a crash event and its twins) on this
+    process's risk loop (engine and predictor of ``models``, a ``scenarios.execution.Models``)."""
+    loop = execution.memo(RiskLoop, models.engine(), models.load_predictor(), approaches, collision, False, stop_above)
+    return {"runs": [run_record(loop.run(event)) for event in events]}
+
+
+def units(events, twins, models, approaches: tuple, collision: str, stop_above: bool) -> list:
+    """A ``unit`` per event of ``events``, named by it, with its twins of ``twins`` (``twin_events``)."""
+    per = len(twins) // len(events)
+    return [execution.Unit(event.name, unit, (models, tuple(approaches), collision, stop_above,
+                                              (event, *twins[i * per:(i + 1) * per])))
+            for i, event in enumerate(events)]
+
+
+def unit_runs(units: list, results: dict) -> tuple:
+    """(pairs, twin pairs): [(event, LoopResult)] of the finished ``units`` (key -> result), in order."""
+    pairs, twin_pairs = [], []
+    for u in units:
+        if u.key in results:
+            event, *twins = u.args[-1]
+            first, *rest = (loop_result(r) for r in results[u.key]["runs"])
+            pairs.append((event, first))
+            twin_pairs += list(zip(twins, rest))
+    return pairs, twin_pairs
 
 
 def _round(value, digits=4):

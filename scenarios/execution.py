@@ -1,0 +1,369 @@
+"""The execution layer of the commands that loop over independent units (`calibrate`, `assess`, `sweep`).
+
+A **unit** is a module-level function of picklable arguments that returns a small JSON-able dict:
+a chunk of vehicle-times of `calibrate`, a (recording, ego) of `assess`, a crash event and its
+twins of `sweep`. `run` runs a command's units
+
+- serially in this process (the default; nothing beyond the command's own imports is loaded),
+- on all local cores (`--workers N`: a local Dask cluster of N worker processes of one thread each),
+- or on a running Dask cluster (`--cluster tcp://host:8786`: `dask scheduler` and `dask worker`).
+
+Why Dask distributed: it runs plain functions on worker processes, locally or on many machines,
+reschedules the units of a worker that died and retries the ones that raised, and brings no
+protobuf dependency. Ray would do the same, but ray 2.60 requires protobuf >= 3.20.3 while
+commonroad-io (`warpfrs data import-commonroad`, the real-traffic import, in the same environment)
+pins protobuf 3.20.2: pip cannot install both. Dask is imported only when `--workers` or
+`--cluster` is given.
+
+**Once per worker, not once per unit.** A unit receives the recipes of the objects it needs
+(`Models`: the grid, the device as asked, the collision rule and a `Recipe` of the predictor, such
+as `Recipe("predictor.api:Predictor.load", (lc_path, a_path))`), never the objects, and gets them
+through `memo`: a per-process cache keyed by the factory and its arguments, so a worker builds its
+engine, predictor, approaches and recordings with its first unit and reuses them for the rest
+(and for later runs on a long-lived cluster). The Warp kernel cache lives on disk (Warp's
+`~/.cache/warp/<version>/`, or `$WARP_CACHE_PATH/<version>/`): local workers share it; a cluster's
+workers find it where `WARP_CACHE_PATH` points (a shared folder, set in the workers' environment)
+or compile once per machine. Warp builds each module in a folder of its own process and renames
+it into place, so workers compiling at once do not collide. Workers read the recordings and the
+checkpoints at the paths the driver names (absolute paths): on a cluster they must be the same
+paths on every machine (a shared file system).
+
+**GPUs.** With `--device auto` or `cuda` a worker process takes `cuda:i`, i its worker index
+modulo the GPUs it sees: a `LocalCluster`'s workers are named 0..N-1, and `dask worker ADDRESS
+--nworkers 8 --nthreads 1 --name NODE` names them NODE-0..NODE-7; a worker of another name takes
+`cuda:0`, so pin such workers with `CUDA_VISIBLE_DEVICES=i dask worker ...`. An explicit `cuda:N`
+is used as given on every worker.
+
+**Nothing lost, nothing done twice.** With `--out DIR` every finished unit is written by the
+driver to `DIR/<key>.json` (`warpfrs.outputs.atomic_write`), with the fingerprint of the arguments
+that decide its result (not the device, the worker count or the summary's options). A run into a
+folder that already holds unit files needs `--resume`; it then skips the finished units, and a
+file of other arguments is refused in one line. A unit that raises is retried `RETRIES` times
+(Dask `retries=`); a unit whose worker dies is rescheduled on another worker, at most `RETRIES`
+times again (the scheduler's `allowed-failures`, set for `--workers`; a cluster's scheduler keeps
+its own, 3 by default; `worker-saturation` 1.0 so that a worker holds only the unit it runs and no
+innocent queued unit is blamed for its death). A unit that keeps failing is reported by key at the
+end while the rest complete: the command then prints the summary of what finished, writes no
+output file (a partial result is never mistaken for a whole one) and exits with status 2;
+`--resume` later retries only the failed units. The serial path catches a unit's exception the
+same way, without retries. The summary is computed from the unit results (the files, with
+`--out`), in the units' order, so it is the same whether the run was serial, parallel, resumed or
+had a worker killed (timings excepted). A progress bar counts the units; an unreachable
+`--cluster` is one line after `CONNECT_TIMEOUT` seconds.
+"""
+import contextlib
+import hashlib
+import importlib
+import json
+import logging
+import os
+import re
+import sys
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Callable
+
+from warpfrs.errors import InputError
+
+RETRIES = 2          # extra tries of a unit that raised, and worker deaths a unit may survive (--workers)
+CONNECT_TIMEOUT = 10  # s to reach a --cluster scheduler
+KEEP = 2             # objects `memo` keeps per factory (e.g. engines of two grids)
+KEY = re.compile(r"[A-Za-z0-9._-]+")
+_MEMO: dict = {}     # factory -> OrderedDict(args -> object), this process's
+
+
+def memo(factory: Callable, *args):
+    """`factory(*args)`, built once per process for these (hashable) arguments; the `KEEP` most
+    recently used per factory are kept."""
+    kept = _MEMO.setdefault(factory, OrderedDict())
+    if args in kept:
+        kept.move_to_end(args)
+        return kept[args]
+    value = kept[args] = factory(*args)
+    while len(kept) > KEEP:
+        kept.popitem(last=False)
+    return value
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A picklable way to build an object in any process: `factory` ("module:qualified.name"),
+    called with `args`; `build` keeps it per process (`memo`)."""
+
+    factory: str
+    args: tuple = ()
+
+    def build(self):
+        module, _, name = self.factory.partition(":")
+        target = importlib.import_module(module)
+        for part in name.split("."):
+            target = getattr(target, part)
+        return memo(target, *self.args)
+
+
+@dataclass(frozen=True)
+class Models:
+    """What the units of a run build once per process: the engine on the `Grid` `grid` on the device
+    `device` as asked (auto | cpu | cuda | cuda:N; `process_device`), and the predictor."""
+
+    device: str
+    predictor: Recipe
+    grid: object
+
+    def engine(self):
+        from scenarios import risk_loop
+
+        return memo(risk_loop.make_engine, process_device(self.device), self.grid)
+
+    def load_predictor(self):
+        return self.predictor.build()
+
+
+def worker_index():
+    """This process's Dask worker index (`index_of` its name); None outside a Dask worker."""
+    distributed = sys.modules.get("distributed")
+    if distributed is None:
+        return None
+    try:
+        return index_of(distributed.get_worker().name)
+    except ValueError:
+        return None
+
+
+def index_of(name) -> int:
+    """The index of a Dask worker named `name`: an integer name (a LocalCluster's), the number after
+    the last '-' (`dask worker --name NODE --nworkers K`: NODE-0 .. NODE-{K-1}), else 0."""
+    if isinstance(name, int):
+        return name
+    numbered = re.fullmatch(r"[^/]*-(\d+)", str(name))
+    return int(numbered.group(1)) if numbered else 0
+
+
+def process_device(requested: str) -> str:
+    """The Warp device of this process for `requested`: on a Dask worker with CUDA, auto and cuda
+    take `cuda:(worker index mod GPUs)`; otherwise `warpfrs.device.resolve_device`."""
+    from warpfrs.device import init_warp, resolve_device
+
+    index = worker_index()
+    if index is not None and requested in ("auto", "cuda"):
+        wp = init_warp()
+        if wp.is_cuda_available():
+            return f"cuda:{index % wp.get_cuda_device_count()}"
+    return resolve_device(requested, announce=False)
+
+
+def scenes(folders: tuple):
+    """The recordings of `folders` (`predictor.data.samples.load_scenes`), read once per process."""
+    from predictor.data.samples import load_scenes
+
+    return memo(load_scenes, tuple(folders))
+
+
+@dataclass(frozen=True)
+class Unit:
+    """`fn(*args)`, a JSON-able dict; `key` names it (its file `<key>.json`), unique in a run."""
+
+    key: str
+    fn: Callable
+    args: tuple
+
+
+@dataclass(frozen=True)
+class Options:
+    """Where and how units run: `workers` local processes or the scheduler at `cluster` (neither:
+    serially here), unit files in `out`, `resume` a run there."""
+
+    workers: int = None
+    cluster: str = None
+    out: str = None
+    resume: bool = False
+    progress: bool = True
+
+    @classmethod
+    def from_args(cls, args, progress: bool = True) -> "Options":
+        """The options of parsed command-line arguments (`add_arguments`; absent ones: serial)."""
+        from warpfrs.values import integer
+
+        workers, cluster = getattr(args, "workers", None), getattr(args, "cluster", None)
+        out, resume = getattr(args, "out", None), getattr(args, "resume", False)
+        if workers is not None:
+            workers = integer(workers, "--workers")
+        if resume and out is None:
+            raise InputError("--resume: needs --out DIR (the folder of the run to resume)")
+        if out is not None and os.path.exists(out) and not os.path.isdir(out):
+            raise InputError(f"--out {out}: exists and is not a folder")
+        if out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(out))):
+            raise InputError(f"--out {out}: its parent folder does not exist")
+        return cls(workers, cluster, out, bool(resume), progress)
+
+    @property
+    def parallel(self) -> bool:
+        return self.workers is not None or self.cluster is not None
+
+
+def add_arguments(parser) -> None:
+    """`--workers`, `--cluster`, `--out`, `--resume` (the module docstring)."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the units on a local Dask cluster of N single-threaded worker processes "
+                            "(default: serially in this process)")
+    where.add_argument("--cluster", metavar="ADDRESS",
+                       help="run the units on the Dask scheduler at ADDRESS, e.g. tcp://host:8786")
+    parser.add_argument("--out", metavar="DIR", help="write one result file per unit into DIR (created if missing)")
+    parser.add_argument("--resume", action="store_true",
+                        help="with --out: keep the units finished in DIR and run only the others")
+
+
+@dataclass
+class Report:
+    """What a run left: `results` (key -> result, every finished unit in the units' order), the keys
+    `ran` now, `reused` from --out, `failed` (key -> one-line reason)."""
+
+    results: dict
+    ran: list = field(default_factory=list)
+    reused: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)
+
+    def finish(self, command: str, out: str = None) -> int:
+        """Print the failures on stderr (grouped by reason); the exit status, 2 if any unit failed."""
+        if not self.failed:
+            return 0
+        total = len(self.results) + len(self.failed)
+        by_reason = {}
+        for key, reason in self.failed.items():
+            by_reason.setdefault(reason, []).append(key)
+        print(f"warpfrs {command}: {len(self.failed)} of {total} units failed; the summary covers the "
+              f"{len(self.results)} that finished, and no output file (--json, --plot) was written", file=sys.stderr)
+        for reason, keys in by_reason.items():
+            print(f"  {', '.join(keys)}: {reason}", file=sys.stderr)
+        if out is not None:
+            print(f"  run the same command with --resume to retry them (the others are kept in {out})", file=sys.stderr)
+        return 2
+
+
+def fingerprint(config: dict) -> str:
+    """A short digest of the arguments that decide the units' results (JSON, keys sorted)."""
+    text = json.dumps(config, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run(units: list, config: dict, options: Options, desc: str = "units", client=None) -> Report:
+    """Run the `units` (those not finished in `options.out` when resuming) where `options` says, or
+    on the Dask `client` given (`connect`; for several runs on one cluster); `config` the arguments
+    their results depend on (its `fingerprint` is in each unit file)."""
+    keys = [u.key for u in units]
+    bad = [k for k in keys if not KEY.fullmatch(k)]
+    if bad or len(set(keys)) != len(keys):
+        raise InputError(f"units: keys must be unique names of letters, digits, '.', '_' and '-', got {bad or keys}")
+    stamp = fingerprint(config)
+    done = _finished(units, stamp, options)
+    report = Report({}, reused=list(done))
+    pending = [u for u in units if u.key not in done]
+    if options.out is not None:
+        os.makedirs(options.out, exist_ok=True)
+        print(f"warpfrs: {len(pending)} of {len(units)} units to run, {len(done)} finished in {options.out}",
+              file=sys.stderr)
+    from tqdm import tqdm
+
+    results = dict(done)
+    opened = connect(options) if client is None and options.parallel and pending else contextlib.nullcontext(client)
+    with opened as client, \
+            tqdm(total=len(units), initial=len(done), desc=desc, unit="unit", disable=not options.progress) as bar:
+        for unit, outcome in _outcomes(pending, client):
+            if isinstance(outcome, BaseException):
+                report.failed[unit.key] = _reason(outcome)
+            else:
+                results[unit.key] = outcome
+                report.ran.append(unit.key)
+                if options.out is not None:
+                    _write(options.out, unit.key, stamp, outcome)
+            bar.update(1)
+    report.results = {k: results[k] for k in keys if k in results}
+    return report
+
+
+def _finished(units, stamp: str, options: Options) -> dict:
+    """key -> result of the units already in `options.out`; InputError for files of another run or
+    files found without --resume."""
+    if options.out is None:
+        return {}
+    found = [u.key for u in units if os.path.isfile(_path(options.out, u.key))]
+    if found and not options.resume:
+        raise InputError(f"--out {options.out}: holds {len(found)} unit files of a run already; add --resume to "
+                         f"continue it, or name another folder")
+    done = {}
+    for key in found:
+        path = _path(options.out, key)
+        try:
+            with open(path) as fh:
+                stored = json.load(fh)
+            done[key], theirs = stored["result"], stored["fingerprint"]
+        except (ValueError, KeyError, TypeError):
+            raise InputError(f"--resume: {path} is not a unit file of warpfrs; remove it") from None
+        if theirs != stamp:
+            raise InputError(f"--resume: {path} was written with other arguments (fingerprint {theirs}, this run "
+                             f"{stamp}); repeat those arguments, or name another --out")
+    return done
+
+
+def _path(out: str, key: str) -> str:
+    return os.path.join(out, f"{key}.json")
+
+
+def _write(out: str, key: str, stamp: str, result: dict) -> None:
+    from warpfrs.outputs import atomic_write
+
+    with atomic_write(_path(out, key), "w") as fh:
+        json.dump({"key": key, "fingerprint": stamp, "result": result}, fh)
+
+
+def _reason(exc: BaseException) -> str:
+    """One line on why a unit failed."""
+    if type(exc).__name__ == "KilledWorker":
+        return f"its worker process died {exc.allowed_failures + 1} times while running it"
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0][:300] if text else ''}".rstrip(": ")
+
+
+def _outcomes(pending: list, client):
+    """(unit, result or the exception it ended with) of every pending unit, as they finish: on the
+    Dask `client`'s workers, or serially here without one."""
+    if client is None:
+        for unit in pending:
+            try:
+                outcome = unit.fn(*unit.args)
+            except Exception as exc:   # reported by key at the end, like a unit that failed on a worker
+                outcome = exc
+            yield unit, outcome
+        return
+    from distributed import as_completed
+
+    futures = {client.submit(unit.fn, *unit.args, key=f"{unit.key}-{os.urandom(4).hex()}", retries=RETRIES,
+                             pure=False): unit for unit in pending}
+    for future in as_completed(futures, loop=client.loop):
+        yield futures[future], future.exception() if future.status == "error" else future.result()
+
+
+@contextlib.contextmanager
+def connect(options: Options):
+    """A Dask client of a fresh local cluster (`--workers`) or of the scheduler at `--cluster`."""
+    flag = "--cluster" if options.cluster is not None else "--workers"
+    try:
+        import dask
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError(f"{flag}: needs Dask distributed (pip install dask distributed)") from None
+    if options.cluster is not None:
+        try:
+            client = Client(options.cluster, timeout=CONNECT_TIMEOUT, set_as_default=False)
+        except (OSError, ValueError, TypeError) as exc:
+            raise InputError(f"--cluster {options.cluster}: no Dask scheduler answers there ({exc})") from None
+        with client:
+            yield client
+        return
+    settings = {"distributed.scheduler.allowed-failures": RETRIES, "distributed.scheduler.worker-saturation": 1.0}
+    with dask.config.set(settings):
+        cluster = LocalCluster(n_workers=options.workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR)
+    with cluster, Client(cluster, set_as_default=False) as client:
+        yield client
