@@ -86,6 +86,13 @@ class Assessment:
     frs: np.ndarray = None  # (N, K + 1, nx, ny) position marginals of the predicted FRS, when kept
 
     @property
+    def drift(self) -> np.ndarray:
+        """(N, 2) m/s, each row's grid frame velocity (`Grid.drift`; zero on a road-fixed grid)."""
+        tracks = self.selection.scene.tracks
+        velocity = np.array([tracks[k].velocity[i] for _, k, i in self.rows]).reshape(-1, 2)
+        return self.grid.drift(velocity)[0]
+
+    @property
     def ego(self):
         """The ego's ``RoadTrack``."""
         return self.selection.scene.tracks[self.selection.ego]
@@ -446,6 +453,7 @@ def write_rerun(path: str, a: Assessment) -> None:
 
     sel, ego = a.selection, a.ego
     scene = sel.scene
+    drift = a.drift
     root = f"recording_{ego.recording:02d}_ego_{ego.id}"
     ids = list(dict.fromkeys(a.neighbour.tolist()))
     tint = {vid: colour(n) for n, vid in enumerate(ids)}
@@ -490,7 +498,7 @@ def write_rerun(path: str, a: Assessment) -> None:
             name = f"{root}/vehicle_{row_ids[r]}"
             if a.frs is not None:
                 rerun_log.log_grid_frame(rec, name, a.grid, a.origin[r])
-                rerun_log.log_reach_sets(rec, name, "predicted", a.frs[r], vmax)
+                rerun_log.log_reach_sets(rec, name, "predicted", a.frs[r], vmax, a.grid, drift[r])
             for approach in a.names:
                 rerun_log.log_collision_probability(rec, name, approach, a.p_col[approach][r])
         previous = current

@@ -33,6 +33,7 @@ def _sweep_parser(s) -> None:
     from argparse import BooleanOptionalAction
 
     _common_args(s)
+    _event_grid_arg(s, "moving")
     s.add_argument("--markov-init", choices=("zero", "measured", "both"), default="both",
                    help="Markov baseline's initial input (default both)")
     s.add_argument("--twins", action=BooleanOptionalAction, default=True,
@@ -49,7 +50,7 @@ def _sweep_parser(s) -> None:
 
 
 def _rearend_parser(r) -> None:
-    _event_args(r)
+    _event_args(r, grid="moving-wide")
     r.add_argument("--v-ego", type=float, default=30.0, help="ego speed, m/s (default 30)")
     r.add_argument("--v-lead", type=float, default=30.0, help="leader speed before braking, m/s (default 30)")
     r.add_argument("--gap", type=float, default=25.0, help="centre-to-centre gap when braking starts, m (default 25)")
@@ -127,7 +128,8 @@ def _calibrate_parser(c) -> None:
 
 def _recording_args(p) -> None:
     p.add_argument("--grid", default="auto",
-                   help="auto | paper | wide | FILE.json (default auto: the wide grid when speeds leave the paper's)")
+                   help="auto | moving | moving-wide | paper | wide | FILE.json (default auto: moving, or "
+                        "moving-wide when the speeds leave its 20..40 m/s)")
 
 
 PARSERS = {"cutin": _cutin_parser, "sweep": _sweep_parser, "rearend": _rearend_parser, "traffic": _traffic_parser,
@@ -145,8 +147,15 @@ def _common_args(p, outputs=tuple(OUTPUTS)) -> None:
     p.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
 
 
-def _event_args(p) -> None:
+def _event_grid_arg(p, default: str) -> None:
+    p.add_argument("--grid", default=default,
+                   help=f"moving | moving-wide | paper | wide | FILE.json (default {default}; paper: the paper's grid, "
+                        f"fixed on the road)")
+
+
+def _event_args(p, grid: str = "moving") -> None:
     _common_args(p)
+    _event_grid_arg(p, grid)
     p.add_argument("--markov-init", choices=("zero", "measured"), default="zero",
                    help="Markov baseline's initial input: the zero-acceleration cell (Althoff's default) "
                         "or the measured acceleration's")
@@ -237,7 +246,14 @@ def _cutin(args) -> int:
         event = CutIn(v_ego=args.v_ego, v_diff=args.v_diff, gap=args.gap, t_cross=args.t_cross,
                       lane_width=args.lane_width)
     event.crash_time()
-    return _single_event(args, event)
+    return _single_event(args, event, grid=_event_grid(args))
+
+
+def _event_grid(args):
+    """The grid named by an event command's --grid."""
+    from scenarios.grids import select_grid
+
+    return select_grid(args.grid)
 
 
 def _sweep(args) -> int:
@@ -253,7 +269,8 @@ def _sweep(args) -> int:
     inits = ("zero", "measured") if args.markov_init == "both" else (args.markov_init,)
     events = cutin_events()
     return _run_sweep(args, events, inits, f"cut-in sweep ({len(events)} events)", "v_ego", "v_diff",
-                      paper_lead=PAPER_MEAN_LEAD, twins=twin_events(events) if args.twins else ())
+                      grid=_event_grid(args), paper_lead=PAPER_MEAN_LEAD,
+                      twins=twin_events(events) if args.twins else ())
 
 
 def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_lead=None, twins=()) -> int:
@@ -265,7 +282,6 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
 
     from scenarios import execution, sweep
     from scenarios.approaches import MARKOV_STARTS
-    from warpfrs import Grid
     from warpfrs.errors import InputError
 
     for event in events:
@@ -280,7 +296,7 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
         runs = sweep.run_events(loop, list(events) + list(twins))
         pairs, twin_pairs = runs[:len(events)], runs[len(events):]
     else:
-        models = _models(args, grid or Grid.paper(), options)
+        models = _models(args, grid, options)
         markov = tuple(name for name, init in MARKOV_STARTS.items() if init in inits)
         stop_above = not twins
         config = {"command": "sweep", "title": title, "approaches": markov, "collision": args.collision,
@@ -377,22 +393,21 @@ def _numbers(text: str, flag: str) -> list:
 
 
 def _rearend(args) -> int:
-    """The rear-end event(s) on the wide grid: a braking leader leaves the paper's 20..40 m/s."""
+    """The rear-end event(s), by default on the moving-wide grid: a braking leader leaves 20..40 m/s."""
     _check_outputs(args)
     from scenarios.rearend import RearEnd
     from scenarios.sweep import rearend_events
-    from warpfrs import Grid
 
     if args.sweep:
         with flags_for("v_ego", "v_lead", "gap", "decel"):
             events = rearend_events(_numbers(args.gaps, "--gaps"), _numbers(args.decels, "--decels"),
                                     args.v_ego, args.v_lead)
         return _run_sweep(args, events, (args.markov_init,), f"rear-end sweep ({len(events)} events)",
-                          "gap", "decel", grid=Grid.wide())
+                          "gap", "decel", grid=_event_grid(args))
     with flags_for("v_ego", "v_lead", "gap", "decel"):
         event = RearEnd(v_ego=args.v_ego, v_lead=args.v_lead, gap=args.gap, decel=args.decel)
     event.crash_time()
-    return _single_event(args, event, grid=Grid.wide())
+    return _single_event(args, event, grid=_event_grid(args))
 
 
 def _traffic(args) -> int:
