@@ -1,9 +1,11 @@
 """The bench's headline rows in under a minute of GPU time: the first launch in a fresh process
 (empty and warm kernel cache), the real-time call for one vehicle and for a batch (call and
-graph replay), the torch CSR peer (values rebuilt each step), and the Markov baseline by the
-engine and by its real-time path (one vehicle and a batch), all in one process.
+graph replay) on each grid and collision mode asked for, the torch CSR peer (values rebuilt each
+step), and the Markov baseline by the engine and by its real-time path (one vehicle and a
+batch), all in one process.
 
     python benchmarks/quick_check.py [--device cuda:0] [--vehicles 64] [--repeat 50]
+        [--grids paper,moving] [--collisions product,first_hit] [--no-first-launch]
 """
 import argparse
 import json
@@ -42,29 +44,37 @@ def main() -> None:
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--vehicles", type=int, default=64)
     ap.add_argument("--repeat", type=int, default=50)
+    ap.add_argument("--grids", default="paper,moving", help="grids of the real-time rows (Grid presets)")
+    ap.add_argument("--collisions", default="product", help="collision modes of the real-time rows")
+    ap.add_argument("--first-launch", action=argparse.BooleanOptionalAction, default=True)
     args = ap.parse_args()
     device = resolve_device(args.device)
     out = {}
-    with tempfile.TemporaryDirectory() as cache:
-        out["first_launch_cold_s"] = first_launch(device, cache)
-        out["first_launch_warm_s"] = first_launch(device, cache)
-    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", device)
-    wp = engine.wp
-    out["device_name"] = wp.get_device(device).name
+    if args.first_launch:
+        with tempfile.TemporaryDirectory() as cache:
+            out["first_launch_cold_s"] = first_launch(device, cache)
+            out["first_launch_warm_s"] = first_launch(device, cache)
     model, ego = bench_model(5), ego_plan(5, 0.4)
-    sync = lambda: wp.synchronize_device(device)  # noqa: E731
-    for name, count in (("one", 1), ("batch", args.vehicles)):
-        states = fleet_states(engine.grid, count)
-        realtime = RealtimeFRS(engine, 5, batch=len(states))
-        call = lambda: realtime.assess([model] * len(states), states, [ego] * len(states))  # noqa: E731
-        call()  # compiles, and on CUDA captures the graph
-        out[name] = {"vehicles": len(states), "call_ms": statistics.median(timed(call, args.repeat, sync)),
-                     "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
+    for grid in args.grids.split(","):
+        engine = Engine(getattr(Grid, grid)(), Inputs.paper(), Constraints(), 0.4, "split", device)
+        wp = engine.wp
+        sync = lambda: wp.synchronize_device(device)  # noqa: E731
+        for collision in args.collisions.split(","):
+            for name, count in (("one", 1), ("batch", args.vehicles)):
+                states = fleet_states(engine.grid, count)
+                realtime = RealtimeFRS(engine, 5, batch=len(states), collision=collision)
+                call = lambda: realtime.assess([model] * len(states), states, [ego] * len(states))  # noqa: E731
+                call()  # compiles, and on CUDA captures the graph
+                out[f"{grid} {collision} {name}"] = {
+                    "vehicles": len(states), "states": engine.grid.size,
+                    "call_ms": statistics.median(timed(call, args.repeat, sync)),
+                    "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
+    out["device_name"] = wp.get_device(device).name  # the Markov and torch rows below: on the last grid
     q0 = model.box_probabilities(engine.inputs, device).numpy()[0]
     x = np.random.default_rng(0).random(engine.grid.size).astype(np.float32)
     out["torch_csr_step_ms"], _ = time_torch_peer(transition_triplets(engine), engine, q0, x / x.sum(),
                                                   "cuda" if device.startswith("cuda") else "cpu", args.repeat)
-    out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out["one"]["call_ms"]
+    out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out[f"{grid} {collision} one"]["call_ms"]
     p0 = Initial(state=INITIAL_STATE).distribution(engine.grid, "split")
 
     def engine_markov():  # the bench's "markov" row: the engine path, one vehicle

@@ -34,6 +34,7 @@ from warpfrs.batching import Packed, Plans, velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import Engine
 from warpfrs.errors import InputError
+from warpfrs.guard import OneCaller
 from warpfrs.initial import point_cells
 from warpfrs.kernels import lattice, staging
 from warpfrs.kernels import markov as kernels
@@ -59,6 +60,7 @@ class RealtimeMarkov:
     def __init__(self, engine: Engine, steps: int, batch: int = 1, gamma: float = 0.2, priority: dict = None,
                  vehicle: Vehicle = None, ego: Vehicle = None, collision: str = "product"):
         self.collision = check_mode(collision)
+        self._caller = OneCaller("RealtimeMarkov")
         self.engine, self.steps, self.batch = engine, integer(steps, "steps"), integer(batch, "batch")
         self.model = MarkovModel(accel=(0.0, 0.0), gamma=gamma, priority=priority)  # (the start comes per call)
         self.vehicle, self.ego_size = vehicle or Vehicle(), ego or Vehicle()
@@ -110,6 +112,10 @@ class RealtimeMarkov:
         vehicles: each one's box (default: the constructor's `vehicle`), scored against the ego's.
 
         The host side is vectorised over the vehicles and runs once per call, before the launches."""
+        with self._caller:
+            return self._assess(accels, states, ego_positions, vehicles)
+
+    def _assess(self, accels, states, ego_positions, vehicles) -> np.ndarray:
         e, K, B = self.engine, self.steps, self.batch
         count = len(states)
         if not 0 < count <= B:
@@ -155,6 +161,10 @@ class RealtimeMarkov:
         """The last call's FRS summed over velocities, (count, K + 1, nx, ny) float64: steps 0..K of
         each vehicle in its grid frame (in the first-hit mode, what was not absorbed). One launch
         over the call's regions; on demand, not part of the call."""
+        with self._caller:
+            return self._marginals()
+
+    def _marginals(self) -> np.ndarray:
         e, wp, g, K = self.engine, self.wp, self.engine.grid, self.steps
         if self._count == 0:
             return np.zeros((0, K + 1, g.x.n, g.y.n))

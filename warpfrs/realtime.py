@@ -31,6 +31,7 @@ from warpfrs.batching import velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.errors import InputError
+from warpfrs.guard import OneCaller
 from warpfrs.initial import Initial, point_cells
 from warpfrs.kernels import collision as collision_kernels
 from warpfrs.kernels import lattice, reductions, staging
@@ -74,6 +75,7 @@ class RealtimeFRS:
         of each step, summed after the steps) or "first_hit" (the overlapping mass absorbed as
         each step is written; P_k the first-hit mass)."""
         self.collision = check_mode(collision)
+        self._caller = OneCaller("RealtimeFRS")
         steps = integer(steps, "steps")
         modes = integer(modes, "modes")
         batch = integer(batch, "batch")
@@ -158,6 +160,10 @@ class RealtimeFRS:
         vehicles: each one's box (default: the constructor's `vehicle`), scored against the ego's.
 
         The host side is vectorised over the vehicles and runs once per call, before the launches."""
+        with self._caller:
+            return self._assess(models, states, ego_positions, vehicles)
+
+    def _assess(self, models, states, ego_positions, vehicles) -> np.ndarray:
         e, K, B = self.engine, self.steps, self.batch
         count = len(models)
         if not 0 < count <= B:
@@ -212,6 +218,10 @@ class RealtimeFRS:
         """The last call's FRS summed over velocities, (count, K + 1, nx, ny) float64: steps
         0..K of each vehicle in its grid frame (in the first-hit mode, what was not absorbed).
         Read over the call's regions only (one launch); on demand, not part of the call."""
+        with self._caller:
+            return self._marginals()
+
+    def _marginals(self) -> np.ndarray:
         e, wp = self.engine, self.wp
         count, _, exact = self._last
         g = e.grid
