@@ -85,7 +85,7 @@ def test_too_many_samples_is_an_input_error(scenes):
 
 
 @pytest.mark.parametrize("argv, text", [
-    (["calibrate", "/tmp/empty"], "no NN_recordingMeta.csv files"),
+    (["calibrate", "EMPTY"], "no NN_recordingMeta.csv files"),
     (["calibrate", "/no/such/folder"], "no such folder"),
     (["calibrate", FIXTURE, "--samples", "0"], "--samples: must be an integer >= 1"),
     (["calibrate", FIXTURE, "--ghosts", "-2"], "--ghosts: must be an integer >= 1"),
@@ -94,7 +94,7 @@ def test_too_many_samples_is_an_input_error(scenes):
 ])
 def test_bad_arguments_give_one_line(argv, text, capsys, tmp_path):
     (tmp_path / "empty").mkdir()
-    argv = [str(tmp_path / "empty") if a == "/tmp/empty" else a for a in argv]
+    argv = [str(tmp_path / "empty") if a == "EMPTY" else a for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and text in err[0], err

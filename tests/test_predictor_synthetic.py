@@ -1,4 +1,4 @@
-"""A tiny synthetic-sample maker in the layout of samples.npz (issue 3), and its own contract test.
+"""A tiny synthetic-sample maker in the layout of samples.npz (docs/data.md), and its own contract test.
 
 Vehicles drive at 20-35 m/s with a constant jerk along x; "left" / "right" samples are in a smooth
 4-s, 3.75-m lane change under way around t, "keep" samples weave by a few centimetres. Positions,

@@ -1,4 +1,4 @@
-"""Model inputs: the sample arrays of the data pipeline (issue 3) as one typed batch of tensors.
+"""Model inputs: the sample arrays of the data pipeline (docs/data.md) as one typed batch of tensors.
 
 Units and frame: the road frame of docs/engine.md (x along the driving direction, y positive to the
 driver's left), metres, seconds; positions are relative to the vehicle's own position at time t.
@@ -145,7 +145,7 @@ def whole(a: np.ndarray, name: str, source: str = "samples") -> np.ndarray:
 
 
 def read_samples(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """All arrays of a `samples.npz` file (issue 3's contract)."""
+    """All arrays of a `samples.npz` file (the contract of docs/data.md)."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(f"{path}: no such file")
