@@ -26,7 +26,7 @@ bench: $(VENV_STAMP)
 
 # The training data of the predictor: 14 simulated 15-min recordings -> balanced samples (~14 min).
 dataset: $(VENV_STAMP)
-	.venv/bin/warpfrs data generate --out out/data/sim --recordings 14 --minutes 15 --seed 0 --jobs 2
+	.venv/bin/warpfrs data generate --out out/data/sim --recordings 14 --minutes 15 --seed 0 --jobs 2 --overwrite
 	.venv/bin/warpfrs data extract out/data/sim -o out/data/train.npz --split train --balance --seed 0
 	.venv/bin/warpfrs data extract out/data/sim -o out/data/val.npz --split val --balance --seed 0
 	.venv/bin/warpfrs data extract out/data/sim -o out/data/test.npz --split test --balance --seed 0

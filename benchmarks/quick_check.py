@@ -5,7 +5,7 @@ step), and the Markov baseline by the engine and by its real-time path (one vehi
 batch), all in one process.
 
     python benchmarks/quick_check.py [--device cuda:0] [--vehicles 64] [--repeat 50]
-        [--grids paper,moving] [--collisions product,first_hit] [--no-first-launch]
+        [--grids paper,moving] [--collisions product,first_hit] [--no-first-launch] [--out FILE]
 """
 import argparse
 import json
@@ -47,6 +47,7 @@ def main() -> None:
     ap.add_argument("--grids", default="paper,moving", help="grids of the real-time rows (Grid presets)")
     ap.add_argument("--collisions", default="product", help="collision modes of the real-time rows")
     ap.add_argument("--first-launch", action=argparse.BooleanOptionalAction, default=True)
+    ap.add_argument("--out", help="also write the rows measured so far to this JSON file after each one")
     args = ap.parse_args()
     device = resolve_device(args.device)
     out = {}
@@ -69,12 +70,14 @@ def main() -> None:
                     "vehicles": len(states), "states": engine.grid.size,
                     "call_ms": statistics.median(timed(call, args.repeat, sync)),
                     "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
+                keep(out, args.out)
     out["device_name"] = wp.get_device(device).name  # the Markov and torch rows below: on the last grid
     q0 = model.box_probabilities(engine.inputs, device).numpy()[0]
     x = np.random.default_rng(0).random(engine.grid.size).astype(np.float32)
     out["torch_csr_step_ms"], _ = time_torch_peer(transition_triplets(engine), engine, q0, x / x.sum(),
                                                   "cuda" if device.startswith("cuda") else "cpu", args.repeat)
     out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out[f"{grid} {collision} one"]["call_ms"]
+    keep(out, args.out)
     p0 = Initial(state=INITIAL_STATE).distribution(engine.grid, "split")
 
     def engine_markov():  # the bench's "markov" row: the engine path, one vehicle
@@ -87,7 +90,14 @@ def main() -> None:
                      "batch": markov_realtime(engine, 5, args.vehicles, args.repeat, sync)}
     out["markov"]["ratio_assessments_per_s_batch_to_engine"] = (
         out["markov"]["engine_ms"] * args.vehicles / out["markov"]["batch"]["call_ms"])
+    keep(out, args.out)
     print(json.dumps(out, indent=1))
+
+
+def keep(out: dict, path) -> None:
+    """Write the rows so far to `path` (if any), so that a run cut short keeps what it measured."""
+    if path:
+        Path(path).write_text(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":

@@ -240,6 +240,10 @@ def _print_event(event, result) -> None:
 
 def _cutin(args) -> int:
     _check_outputs(args)
+    if args.render:
+        from scenarios.playback import check_render
+
+        check_render(args.render)
     from scenarios.cutin import CutIn
 
     with flags_for("v_ego", "v_diff", "gap", "t_cross", "lane_width"):

@@ -38,7 +38,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from scenarios.event import Motion, constant_velocity, first_overlap, overlap_interval
+from scenarios.event import Motion, check_parameters, constant_velocity, first_overlap, overlap_interval
 from warpfrs.errors import InputError
 
 
@@ -59,6 +59,7 @@ class CutIn:
     KEYS = ("v_ego", "v_diff")  # parameters that name the event in JSON outputs
 
     def __post_init__(self):
+        check_parameters(self)
         if not self.v_diff > 0:
             raise InputError(f"v_diff: must be positive (the ego must close in), got {self.v_diff}")
         if not self.v_ego - self.v_diff > 0:

@@ -5,9 +5,11 @@ markings ``bounds`` ascending from the right edge (0 m). An event has an ego veh
 car, whose motion is its plan) and one surrounding vehicle ("other"); both are L x W boxes aligned
 with the road. ``Motion`` holds positions, velocities and accelerations at given times.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
+
+from warpfrs.values import number
 
 
 @dataclass(frozen=True)
@@ -17,6 +19,12 @@ class Motion:
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+
+
+def check_parameters(event) -> None:
+    """InputError naming the first parameter of a dataclass event that is not a finite number."""
+    for f in fields(event):
+        number(getattr(event, f.name), f.name)
 
 
 def constant_velocity(t, x0: float, y: float, v: float) -> Motion:

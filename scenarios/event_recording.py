@@ -11,7 +11,6 @@ both cars at their exact analytic positions, velocities and accelerations (``eve
 1 mm and velocities to 1 mm/s (``highd_writer``). The ego is vehicle 1, the other car vehicle 2
 (ids in order of first appearance, ties by key: both appear at frame 0).
 """
-import glob
 import os
 
 import numpy as np
@@ -19,7 +18,7 @@ import numpy as np
 from predictor.constants import HISTORY, HORIZON, STEP
 from predictor.data.features import lane_of
 from predictor.data.highd_format import LOWER
-from predictor.data.highd_writer import CarriagewayTracks, layout_markings, write_recording
+from predictor.data.highd_writer import CarriagewayTracks, check_folder, layout_markings, write_recording
 from scenarios.risk_loop import DT, assessment_times
 from warpfrs.errors import InputError
 
@@ -32,17 +31,9 @@ EVENT_INFO = {"locationId": 0, "speedLimit": -1, "month": "event", "weekDay": "e
 
 def check_event(folder: str, event, flag: str = "--write-recording") -> str:
     """``folder`` if ``event`` may be written there, else InputError: the folder must be new (in an
-    existing folder) or hold no highD files (named by ``flag``), the event three lanes of one width
+    existing folder) or empty (named by ``flag``), the event three lanes of one width
     in whole cm (highD's markings; named by ``lane_width``)."""
-    parent = os.path.dirname(os.path.abspath(folder))
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise InputError(f"{flag} {folder}: exists and is not a folder")
-    if not os.path.isdir(parent):
-        raise InputError(f"{flag}: folder {parent} does not exist")
-    held = sorted(os.path.basename(p) for p in glob.glob(os.path.join(folder, "[0-9]*_*.csv")))
-    if held:
-        raise InputError(f"{flag} {folder}: already holds recordings ({', '.join(held[:3])}"
-                         f"{', ...' if len(held) > 3 else ''}); name a new or empty folder")
+    check_folder(folder, flag=flag, remedy="name a new or empty folder")
     widths = np.diff(np.asarray(event.bounds, dtype=float))
     if len(widths) != 3 or np.ptp(widths) > 1e-9:
         raise InputError(f"lane_width: an event recording has three lanes of one width, got markings {event.bounds}")

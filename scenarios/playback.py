@@ -60,14 +60,29 @@ def _annotate(frame: np.ndarray, t: float, result):
     return image
 
 
+def check_render(out: str) -> None:
+    """InputError unless ``--render`` may write ``out``: a .gif file (``check_output``) or a folder that
+    is new or holds no frames yet, so that frames of two events never mix."""
+    from warpfrs.outputs import check_output
+
+    if out.endswith(".gif"):
+        check_output(out, "--render", ".gif")
+    elif os.path.exists(out) and not os.path.isdir(out):
+        raise InputError(f"--render {out}: exists and is not a folder (name a .gif for one file)")
+    elif os.path.isdir(out) and any(n.startswith("frame_") for n in os.listdir(out)):
+        raise InputError(f"--render {out}: already holds frames; name a new or empty folder")
+    elif not os.path.isdir(os.path.dirname(os.path.abspath(out))):
+        raise InputError(f"--render: folder {os.path.dirname(os.path.abspath(out))} does not exist")
+
+
 def render(out: str, event, result) -> None:
-    """Write the playback to ``out``: a .gif, or a folder of PNG frames."""
+    """Write the playback to ``out`` (checked by ``check_render``): a .gif, or a folder of PNG frames."""
     from highway_env.vehicle.kinematics import Vehicle
 
+    from warpfrs.outputs import atomic_write
+
+    check_render(out)
     as_gif = out.endswith(".gif")
-    folder = os.path.dirname(os.path.abspath(out)) if as_gif else out
-    if as_gif and not os.path.isdir(folder):
-        raise InputError(f"--render: folder {folder} does not exist")
     if not as_gif:
         os.makedirs(out, exist_ok=True)
     env = _env(len(event.bounds) - 1)
@@ -85,7 +100,9 @@ def render(out: str, event, result) -> None:
         images.append(_annotate(env.render(), t, result))
     env.close()
     if as_gif:
-        images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / FPS), loop=0)
+        with atomic_write(out) as fh:
+            images[0].save(fh, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / FPS),
+                           loop=0)
     else:
         for n, image in enumerate(images):
             image.save(os.path.join(out, f"frame_{n:04d}.png"))

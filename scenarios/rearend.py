@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from predictor.constants import HISTORY, STEP
-from scenarios.event import Motion
+from scenarios.event import Motion, check_parameters
 from warpfrs.errors import InputError
 
 START = -STEP * (HISTORY - 1)  # s: the event begins with the 2-s history of the first assessment (t = 0)
@@ -33,6 +33,7 @@ class RearEnd:
     KEYS = ("v_ego", "v_lead", "gap", "decel")  # parameters that name the event in JSON outputs
 
     def __post_init__(self):
+        check_parameters(self)
         if not self.decel > 0:
             raise InputError(f"decel: must be positive, got {self.decel}")
         if not (self.v_ego > 0 and self.v_lead > 0):

@@ -20,6 +20,7 @@ from predictor.data.features import build_features
 from scenarios.approaches import Approaches
 from warpfrs import Constraints, Engine, Grid, Inputs
 from warpfrs.collision import Vehicle, combine
+from warpfrs.errors import InputError
 
 EVERY = 0.2        # s between assessment times
 STEPS = HORIZON    # FRS steps of DT (2-s horizon)
@@ -31,6 +32,17 @@ def assessment_times(crash_time: float) -> np.ndarray:
     """0, 0.2, ... up to (excluding) the crash time, s."""
     n = int(np.ceil(crash_time / EVERY - 1e-9))
     return EVERY * np.arange(max(n, 0))
+
+
+def check_speeds(event, times, grid: Grid) -> None:
+    """InputError, before any work, when the other car's velocity at an assessment time is off the
+    grid's velocity axes (an FRS could not start there); names the event and the speed."""
+    for t, (vx, vy) in zip(times, event.other(times).velocity):
+        for axis, v, what in ((grid.vx, vx, "drives at"), (grid.vy, vy, "moves sideways at")):
+            if not axis.admissible(v):
+                raise InputError(f"{event.name}: the other car {what} {v:.4g} m/s at t = {t:.1f} s, outside the "
+                                 f"grid's [{axis.lo - axis.step / 2:g}, {axis.hi + axis.step / 2:g}] m/s; "
+                                 f"another --grid (or event) is needed")
 
 
 def make_engine(device: str, grid: Grid = None) -> Engine:
@@ -120,6 +132,7 @@ class RiskLoop:
 
         crash = event.crash_time()
         times = assessment_times(crash)
+        check_speeds(event, times, self.engine.grid)
         prediction = self.predictor.predict(features(event, times))
         names = self.names
         result = LoopResult(times, crash, {n: np.full(len(times), np.nan) for n in names},

@@ -97,6 +97,10 @@ def run_traffic(args, loop) -> int:
         raise InputError(f"--every must be positive, got {args.every}")
     if args.max_pairs < 1:
         raise InputError(f"--max-pairs must be at least 1, got {args.max_pairs}")
+    if args.generate:
+        from predictor.data.simulation.generate import check_request
+
+        check_request(args.minutes, args.seed)
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.recording
         if args.generate:

@@ -37,6 +37,8 @@ def test_import_of_the_predictor_package_costs_no_engine():
 
 
 @pytest.mark.parametrize("argv, flag", [(["cutin", "--v-diff", "-1"], "--v-diff"),
+                                        (["cutin", "--t-cross", "inf"], "--t-cross"),
+                                        (["rearend", "--gap", "nan"], "--gap"),
                                         (["rearend", "--decel", "0"], "--decel"),
                                         (["predictor", "train", "--data", "x.npz", "--model", "a-lstm",
                                           "--epochs", "0", "-o", "m.pt"], "--epochs")])

@@ -46,6 +46,19 @@ def test_matches_reference(device, case):
     np.testing.assert_allclose(result.collision_step, pk, atol=3e-6)
 
 
+def test_priorities_act_by_their_ratios_only():
+    """Priorities of 1e20 (whose products overflow float32) give the same FRS as the same ratios near 1."""
+    n_ax, n_ay = Inputs.paper().shape
+    rng = np.random.default_rng(11)
+    base = {"ax": list(rng.uniform(0.2, 2, n_ax)), "ay": list(rng.uniform(0.2, 2, n_ay))}
+    huge = {axis: [1e20 * v for v in values] for axis, values in base.items()}
+    runs = [propagate(MarkovModel(accel=[0.5, 0.1], gamma=0.2, priority=prio), Initial(state=[0, 0, 28, 0.1]),
+                      np.array([[8.0, 0.0], [15.0, 0.0]]), steps=2, device="cpu") for prio in (base, huge)]
+    assert np.all(np.isfinite(runs[1].p)) and runs[0].collision > 0
+    np.testing.assert_allclose(runs[1].p, runs[0].p, atol=1e-7)
+    assert runs[1].collision == pytest.approx(runs[0].collision, abs=1e-7)
+
+
 def test_first_mix_follows_althoffs_rule(device):
     """Unconstrained, every input admissible: after one mix q is column u0 of the normalised rule."""
     grid = Grid(Axis(0, 20, 1, "x"), Axis(-2, 2, 1, "y"), Axis(8, 12, 0.5, "vx"), Axis(-1, 1, 0.5, "vy"))
@@ -81,6 +94,9 @@ def test_markov_case_runs(tmp_path):
 
 @pytest.mark.parametrize("name,model,key", [
     ("gamma <= 0", {**MARKOV, "gamma": 0}, "model.gamma"),
+    ("gamma below float32", {**MARKOV, "gamma": 1e-40}, "model.gamma: must be at least 1e-06"),
+    ("priority ratio lost in float32", {**MARKOV, "priority": {"ax": [1] * 6, "ay": [1e-35, 1, 1, 1, 1]}},
+     "model.priority.ay: a positive priority below 1e-30"),
     ("priority wrong length", {**MARKOV, "priority": {"ax": [1, 1], "ay": [1] * 5}}, "model.priority.ax"),
     ("priority negative", {**MARKOV, "priority": {"ax": [1] * 6, "ay": [1, -1, 1, 1, 1]}}, "model.priority.ay"),
     ("priority all zero", {**MARKOV, "priority": {"ax": [0] * 6, "ay": [1] * 5}}, "model.priority.ax"),

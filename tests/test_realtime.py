@@ -220,6 +220,22 @@ def test_a_batch_beyond_32_bit_indexing_is_refused():
         RealtimeFRS(engine, steps=5, batch=239)
 
 
+@pytest.mark.parametrize("make", ["RealtimeFRS", "RealtimeMarkov"])
+def test_a_batch_beyond_memory_is_refused_before_allocating(make, monkeypatch):
+    """With 8 MiB said to be free, a batch whose buffers need more is one InputError naming batch
+    and both sizes, raised before any buffer exists; a single vehicle still fits."""
+    import warpfrs.engine
+    from warpfrs.markov_realtime import RealtimeMarkov
+
+    monkeypatch.setattr(warpfrs.engine, "available_memory", lambda device: 8 << 20)
+    cls = {"RealtimeFRS": RealtimeFRS, "RealtimeMarkov": RealtimeMarkov}[make]
+    grid = Grid(Axis(0, 30, 2, "x"), Axis(-2, 2, 1, "y"), Axis(20, 30, 0.5, "vx"), Axis(-1, 1, 0.5, "vy"))
+    engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", "cpu")
+    cls(engine, steps=3)
+    with pytest.raises(InputError, match=r"batch: a batch of 4000 vehicles x 3 steps needs .* GiB of memory on cpu"):
+        cls(engine, steps=3, batch=4000)
+
+
 @pytest.mark.parametrize("bad, match", [
     ({"count": 3}, "takes 1 to 2 a call"),
     ({"plan": np.zeros((3, 2))}, "ego.positions: expected shape 2 x 2"),

@@ -53,6 +53,17 @@ def test_cli_input_errors(argv, capsys):
     assert len(err) == 1 and err[0].startswith(f"warpfrs {argv[0]}:")
 
 
+def test_event_checks_come_before_the_work(tmp_path, capsys):
+    """An existing file as --render, or a speed the grid cannot hold, is one line naming the cause."""
+    taken = tmp_path / "taken.mp4"
+    taken.write_text("keep me")
+    assert main(["cutin", "--device", "cpu", "--render", str(taken)]) == 2
+    assert "--render " in capsys.readouterr().err and taken.read_text() == "keep me"
+    assert main(["cutin", "--device", "cpu", "--v-ego", "50"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the other car drives at 47 m/s at t = 0.0 s, outside the grid's" in err[0], err
+
+
 def test_playback_writes_frames(pairs, tmp_path):
     from PIL import Image
 

@@ -99,9 +99,34 @@ def test_same_seed_gives_identical_files(generated, tmp_path):
     assert not filecmp.cmp(generated / "01_tracks.csv", other / "01_tracks.csv", shallow=False)
 
 
-def test_generate_rejects_bad_arguments(tmp_path, capsys):
-    assert main(["data", "generate", "--out", str(tmp_path), "--minutes", "0"]) == 2
-    assert "--minutes must be positive" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, text", [
+    (["--minutes", "0"], "--minutes: must lie in [0.1, 120] minutes, got 0"),
+    (["--minutes", "1e-6"], "--minutes: must lie in [0.1, 120] minutes"),
+    (["--minutes", "inf"], "--minutes: must be a finite number, got inf"),
+    (["--seed", "-1"], "--seed: must be a non-negative integer, got -1"),
+    (["--jobs", "0"], "--jobs must be at least 1"),
+])
+def test_generate_rejects_bad_arguments(argv, text, tmp_path, capsys):
+    out = tmp_path / "new"
+    assert main(["data", "generate", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0], err
+    assert not out.exists()
+
+
+def test_generate_refuses_a_folder_in_use_and_overwrite_keeps_one_run(tmp_path, capsys):
+    """An earlier run's recording 02 and a user's note: refused as they are; --overwrite writes 01
+    and removes the stale 02 (a mixed-seed data set never arises), the note stays."""
+    stale = ["02_recordingMeta.csv", "02_tracks.csv", "02_tracksMeta.csv"]
+    for name in stale + ["notes.txt"]:
+        (tmp_path / name).write_text("old\n")
+    argv = ["data", "generate", "--out", str(tmp_path), "--minutes", str(MINUTES), "--seed", "5", "--jobs", "4"]
+    assert main(argv) == 2
+    assert "already holds recordings (02_recordingMeta.csv" in capsys.readouterr().err
+    assert sorted(os.listdir(tmp_path)) == stale + ["notes.txt"]
+    assert main(argv + ["--overwrite"]) == 0
+    assert sorted(os.listdir(tmp_path)) == ["01_recordingMeta.csv", "01_tracks.csv", "01_tracksMeta.csv",
+                                            "notes.txt"]
 
 
 def test_lane_change_is_smooth_and_human_paced():

@@ -37,8 +37,9 @@ class Constraints:
         if self.heading_max >= np.pi / 2:
             raise InputError(f"constraints.heading_max: must be < pi/2, got {self.heading_max}")
         for key in ("forward", "acceleration", "heading"):
-            if not isinstance(getattr(self, key), bool):
+            if not isinstance(getattr(self, key), (bool, np.bool_)):
                 raise InputError(f"constraints.{key}: must be true or false, got {getattr(self, key)!r}")
+            object.__setattr__(self, key, bool(getattr(self, key)))
 
     @classmethod
     def none(cls) -> "Constraints":

@@ -286,11 +286,24 @@ def _over_budget(grid: Grid, inputs: Inputs, steps: int, joint: bool, device: st
     on_device = p + (8 * n * n_u if joint else 0) + 16 * grid.vx.n * grid.vy.n * n_u
     host = p + HOST_BYTES_PER_STATE * n
     needs = {"cpu": on_device + host - p} if device == "cpu" else {device: on_device, "cpu": host}
+    return memory_shortfall(needs, f"a run of {steps:,} steps on {n:,} states")
+
+
+def check_memory(needs: dict, key: str, what: str) -> None:
+    """InputError naming `key` when `what` needs more bytes than a device has available; `needs`
+    maps Warp devices to bytes."""
+    problem = memory_shortfall(needs, what)
+    if problem:
+        raise InputError(f"{key}: {problem}")
+
+
+def memory_shortfall(needs: dict, what: str):
+    """The first device of `needs` (device -> bytes) that lacks the memory, in words, or None."""
     for where, need in needs.items():
         have = available_memory(where)
         if need > have:
-            return (f"a run of {steps:,} steps on {n:,} states needs {need / 2**30:.3g} GiB of memory on {where}, "
-                    f"which has {have / 2**30:.3g} GiB available")
+            return (f"{what} needs {need / 2**30:.3g} GiB of memory on {where}, which has {have / 2**30:.3g} GiB "
+                    f"available")
     return None
 
 

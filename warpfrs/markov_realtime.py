@@ -32,7 +32,7 @@ import numpy as np
 
 from warpfrs.batching import Packed, Plans, velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
-from warpfrs.engine import Engine
+from warpfrs.engine import Engine, check_memory
 from warpfrs.errors import InputError
 from warpfrs.guard import OneCaller
 from warpfrs.initial import point_cells
@@ -67,6 +67,9 @@ class RealtimeMarkov:
         wp, dev, g = engine.wp, engine.device, engine.grid
         self.wp = wp
         B, K = self.batch, self.steps
+        pairs = [(g.x.n * g.vx.n, engine.inputs.ax.n), (g.y.n * g.vy.n, engine.inputs.ay.n)]
+        engine.check_budget(K)
+        check_memory({dev: 4 * K * B * sum(n for n, _ in pairs)}, "batch", f"a batch of {B} vehicles x {K} steps")
         self._norm, self._chosen, self._aff, stuck = mixing_tables(engine, self.model.priorities(engine.inputs),
                                                                    self.model.gamma)
         self._stuck_cells = int(stuck.any())
@@ -80,7 +83,6 @@ class RealtimeMarkov:
             "offsets": (wp.int32, (K + 1, B + 1)), "x_start": (wp.int32, (K + 1, B, g.vx.n)),
             "y_start": (wp.int32, (K + 1, B, g.vy.n)), "stamp": (wp.int32, (1,))})
         self._regions = [self._sources(k) for k in range(K + 1)]
-        pairs = [(g.x.n * g.vx.n, engine.inputs.ax.n), (g.y.n * g.vy.n, engine.inputs.ay.n)]
         # per move, the road pairs that hold mass before it (marked with the call's stamp) and their sources
         self._occupied = [wp.zeros((K, B, n), dtype=wp.int32, device=dev) for n, _ in pairs]
         self._lines = [self._new_lines(n * rows) for n, rows in pairs]
@@ -212,6 +214,8 @@ class RealtimeMarkov:
         if slots * e.inputs.size >= 2 ** 31:  # the kernels index the store in 32 bits
             raise InputError(f"batch: {self.batch} vehicles exceed the kernels' 32-bit indexing on this grid; "
                              "split the batch")
+        check_memory({e.device: 4 * e.inputs.size * slots}, "batch",
+                     f"the chain of {self.batch} vehicles' {slots:,} occupied cells")
         firsts = np.concatenate([[0], np.cumsum(capacity)[:-1]]).astype(np.int32)
         self._capacity, self._planes, self._first_slots = capacity, slots, [int(f) for f in firsts]
         self._firsts = wp.array(firsts, dtype=wp.int32, device=e.device)

@@ -29,7 +29,7 @@ from warpfrs.batching import Packed as _Packed
 from warpfrs.batching import Plans as _Plans
 from warpfrs.batching import velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
-from warpfrs.engine import BUCKETS, Engine
+from warpfrs.engine import BUCKETS, Engine, check_memory
 from warpfrs.errors import InputError
 from warpfrs.guard import OneCaller
 from warpfrs.initial import Initial, point_cells
@@ -106,6 +106,9 @@ class RealtimeFRS:
         if B * per_vehicle >= 2 ** 31:  # the step kernels index p and h in 32 bits
             raise InputError(f"batch: {B} vehicles exceed the kernels' 32-bit indexing on this grid; "
                              f"split the batch (at most {(2 ** 31 - 1) // per_vehicle} a call)")
+        engine.check_budget(steps)
+        shares = B * K * n_u * nvel if self.kernel != "scatter" else 0
+        check_memory({dev: 4 * (2 * B * per_vehicle + shares)}, "batch", f"a batch of {B} vehicles x {K} steps")
         self._in = _Packed(wp, dev, {
             "weights": (wp.float64, (B * K, modes)), "mean": (wp.float64, (B * K, modes, 2)),
             "std": (wp.float64, (B * K, modes, 2)), "rho": (wp.float64, (B * K, modes)),

@@ -23,6 +23,8 @@ def register(sub, command: str, help: str):
     p.add_argument("--regime", choices=("free", "congested"), default="free",
                    help="free: highD-like free flow, 2-3 lanes, trucks (default); congested: a "
                         "morning-peak queue like NGSIM US-101, 5 lanes, cars only")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a folder that is not empty, replacing its recordings")
     p.set_defaults(func=_generate)
 
     p = data_sub.add_parser("extract", help="training samples (NPZ) from highD-format recordings")
@@ -60,21 +62,16 @@ def register(sub, command: str, help: str):
 
 def _generate(args) -> int:
     """Handler of `warpfrs data generate`."""
-    import os
-
     from warpfrs.errors import InputError
 
     if args.recordings < 1:
         raise InputError(f"--recordings must be at least 1, got {args.recordings}")
-    if not args.minutes > 0:
-        raise InputError(f"--minutes must be positive, got {args.minutes}")
     if args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError(f"--out {args.out} exists and is not a folder")
     from predictor.data.simulation.generate import generate
 
-    results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs, args.regime)
+    results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs, args.regime,
+                       args.overwrite)
     vehicles = sum(r["vehicles"] for r in results)
     crashes = sum(r["crashes"] for r in results)
     print(f"wrote {len(results)} recordings ({vehicles} vehicles, {crashes} crashes removed) "

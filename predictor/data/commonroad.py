@@ -75,7 +75,6 @@ its image x, -x, lies in 0 .. length like the lower one's. A scenario with one d
 empty upper carriageway with the lower one's lane layout (the format requires its markings).
 """
 import os
-import re
 import xml.etree.ElementTree as ElementTree
 from collections import deque
 from dataclasses import dataclass
@@ -83,8 +82,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from predictor.data.features import lane_of
-from predictor.data.highd_format import LOWER, UPPER, file_names
-from predictor.data.highd_writer import CarriagewayTracks, layout_markings, write_recording
+from predictor.data.highd_format import LOWER, UPPER
+from predictor.data.highd_writer import (
+    CarriagewayTracks,
+    check_folder,
+    layout_markings,
+    remove_others,
+    write_recording,
+)
 from warpfrs.errors import InputError
 
 REFERENCE_SPACING = 1.0   # m between the reference line's resampled vertices
@@ -379,8 +384,8 @@ def import_files(paths, out_dir: str, frame_rate: int = 10, overwrite: bool = Fa
     Recording NN is the file at position NN of ``paths`` (from 1), so a number names the same
     input whatever else fails; ``out_dir/sources.csv`` maps each number to the file's name and
     scenario id. A file that cannot be converted is passed to ``report(path, reason)`` and left
-    out. A folder that already holds recordings is refused unless ``overwrite``; then the
-    recordings this run does not write again are removed, so the folder holds this run's only.
+    out. A folder that is not empty is refused unless ``overwrite``; then the recordings this run
+    does not write again are removed, so the folder holds this run's only (``check_folder``).
 
     Returns (number, path, ``Converted``) per recording written; ``InputError`` when none was.
     """
@@ -396,10 +401,7 @@ def import_files(paths, out_dir: str, frame_rate: int = 10, overwrite: bool = Fa
         raise InputError(f"--frame-rate must be a positive multiple of 5 Hz (the samples are "
                          f"5 Hz), got {frame_rate:g}")
     frame_rate = int(frame_rate)
-    before = _recordings_in(out_dir)
-    if before and not overwrite:
-        raise InputError(f"-o {out_dir}: already holds recordings ({before[0]} ...); "
-                         f"--overwrite replaces them")
+    before = check_folder(out_dir, overwrite)
     os.makedirs(out_dir, exist_ok=True)
     done, seen = [], {}
     for number, path in enumerate(tqdm(paths, desc="importing", unit="file",
@@ -425,23 +427,8 @@ def import_files(paths, out_dir: str, frame_rate: int = 10, overwrite: bool = Fa
     writer.writerows([f"{n:02d}", os.path.basename(p), r.scenario_id] for n, p, r in done)
     with atomic_write(os.path.join(out_dir, SOURCES), "w") as fh:
         fh.write(table.getvalue())
-    written = {name for n, _, _ in done for name in file_names(n)}
-    for name in before:
-        if name not in written:
-            os.remove(os.path.join(out_dir, name))
+    remove_others(out_dir, before, [n for n, _, _ in done])
     return done
-
-
-def _recordings_in(folder: str) -> list[str]:
-    """The highD files (``NN_tracks.csv``, ...) in ``folder``, recordingMeta files first (so that
-    removing them in this order never leaves a listed but incomplete recording)."""
-    if not os.path.exists(folder):
-        return []
-    if not os.path.isdir(folder):
-        raise InputError(f"-o {folder}: exists and is not a folder")
-    found = [n for n in os.listdir(folder)
-             if re.fullmatch(r"\d+_(tracks|tracksMeta|recordingMeta)\.csv", n)]
-    return sorted(found, key=lambda n: (not n.endswith("_recordingMeta.csv"), n))
 
 
 def _raw_track(obstacle):

@@ -27,11 +27,13 @@ Files are written atomically (``warpfrs.outputs.atomic_write``), ``NN_recordingM
 the reader lists recordings by that file, so a recording is either complete or absent.
 """
 import os
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from predictor.data.highd_format import RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, UPPER, file_names
+from warpfrs.errors import InputError
 from warpfrs.outputs import atomic_write
 
 TOP = 8.0     # m, image y of the first upper marking
@@ -225,3 +227,32 @@ def _write_rows(path: str, columns, rows) -> None:
         f.write(",".join(columns) + "\n")
         for r in rows:
             f.write(",".join(str(v) for v in r) + "\n")
+
+
+def check_folder(folder: str, overwrite: bool = False, flag: str = "-o",
+                 remedy: str = "--overwrite replaces them") -> list:
+    """Check, before any work, that a new set of recordings may go into ``folder``: a new folder in
+    an existing one, an empty folder, or with ``overwrite`` any folder; InputError naming ``flag``
+    otherwise (``remedy`` says what to do), since a data set of two runs mixed is worse than none.
+    Returns the recording files already there, recordingMeta files first (removing them in this
+    order never leaves a listed but incomplete recording; ``remove_others``)."""
+    parent = os.path.dirname(os.path.abspath(folder))
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise InputError(f"{flag} {folder}: exists and is not a folder")
+    if not os.path.isdir(parent):
+        raise InputError(f"{flag}: folder {parent} does not exist")
+    entries = sorted(os.listdir(folder)) if os.path.isdir(folder) else []
+    held = [n for n in entries if re.fullmatch(r"\d+_(tracks|tracksMeta|recordingMeta)\.csv", n)]
+    if entries and not overwrite:
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise InputError(f"{flag} {folder}: already holds {'recordings' if held else 'files'} ({shown}); {remedy}")
+    return sorted(held, key=lambda n: (not n.endswith("_recordingMeta.csv"), n))
+
+
+def remove_others(folder: str, before: list[str], numbers) -> None:
+    """Remove the recording files of ``before`` (``check_folder``) that recordings ``numbers`` did not
+    write again, so that the folder holds one run's recordings only."""
+    written = {name for n in numbers for name in file_names(n)}
+    for name in before:
+        if name not in written:
+            os.remove(os.path.join(folder, name))

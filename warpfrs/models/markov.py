@@ -20,6 +20,9 @@ from warpfrs.kernels import markov as kernels
 from warpfrs.kernels import staging
 from warpfrs.values import number, numbers
 
+MIN_GAMMA = 1e-6            # below, 1/gamma nears float32's range once summed over cells
+MIN_PRIORITY_RATIO = 1e-30  # float32 holds ratios to ~1e-38; products of two axes must stay normal
+
 
 @dataclass(frozen=True, eq=False)
 class MarkovModel:
@@ -34,14 +37,24 @@ class MarkovModel:
     def __post_init__(self):
         object.__setattr__(self, "accel", tuple(numbers(self.accel, "model.accel", (2,))))
         object.__setattr__(self, "gamma", number(self.gamma, "model.gamma", positive=True))
+        if self.gamma < MIN_GAMMA:
+            raise InputError(f"model.gamma: must be at least {MIN_GAMMA:g} (the float32 mixing weights 1/(d^2 + gamma) "
+                             f"overflow below; smaller values keep the input just as surely), got {self.gamma:g}")
         if self.priority is not None:
             if not isinstance(self.priority, dict) or set(self.priority) != {"ax", "ay"}:
                 raise InputError("model.priority: expected null or an object with keys 'ax' and 'ay'")
+            scaled = {}
             for axis in ("ax", "ay"):
                 key = f"model.priority.{axis}"
                 arr = numbers(self.priority[axis], key, (None,))
                 if np.any(arr < 0) or not np.any(arr > 0):
                     raise InputError(f"{key}: must be non-negative and not all zero")
+                arr = arr / arr.max()   # only ratios matter (the mixing normalises); this keeps float32 finite
+                if np.any((arr > 0) & (arr < MIN_PRIORITY_RATIO)):
+                    raise InputError(f"{key}: a positive priority below {MIN_PRIORITY_RATIO:g} of the largest is "
+                                     f"lost in float32; use 0 to forbid an input")
+                scaled[axis] = arr
+            object.__setattr__(self, "priority", scaled)
 
     @classmethod
     def parse(cls, value: dict) -> "MarkovModel":

@@ -10,8 +10,22 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from predictor.data.highd_writer import check_folder, remove_others
 from predictor.data.simulation.highd_writer import write_recording
 from predictor.data.simulation.recording import FRAME_RATE, REGIMES, draw_layout, simulate
+from warpfrs.errors import InputError
+from warpfrs.values import number
+
+MINUTES = (0.1, 120.0)   # a recording's length: long enough for a sample (8 s of track), short enough for memory
+
+
+def check_request(minutes, seed, flag: str = "--minutes") -> None:
+    """InputError unless ``minutes`` lies in ``MINUTES`` and ``seed`` is a non-negative integer (what
+    ``np.random.SeedSequence`` takes)."""
+    if not (number(minutes, flag) >= MINUTES[0] and minutes <= MINUTES[1]):
+        raise InputError(f"{flag}: must lie in [{MINUTES[0]:g}, {MINUTES[1]:g}] minutes, got {minutes:g}")
+    if not (isinstance(seed, (int, np.integer)) and seed >= 0):
+        raise InputError(f"--seed: must be a non-negative integer, got {seed}")
 
 
 def generate_one(out_dir: str, recording: int, seed_seq, minutes: float, tick=None,
@@ -27,12 +41,23 @@ def generate_one(out_dir: str, recording: int, seed_seq, minutes: float, tick=No
 
 
 def generate(out_dir: str, recordings: int, minutes: float, seed: int, jobs: int = 1,
-             regime: str = "free") -> list[dict]:
-    """Write ``recordings`` recordings of ``minutes`` each of ``regime`` traffic into ``out_dir``,
-    with a progress bar."""
+             regime: str = "free", overwrite: bool = False) -> list[dict]:
+    """Write ``recordings`` recordings of ``minutes`` each of ``regime`` traffic into ``out_dir`` (new
+    or empty, or any folder with ``overwrite``: ``check_folder``), with a progress bar; at most one
+    process per recording. Each file is written atomically; with ``overwrite`` the recordings of an
+    earlier run that this one does not write again are removed."""
+    check_request(minutes, seed)
+    before = check_folder(out_dir, overwrite)
+    os.makedirs(out_dir, exist_ok=True)
+    results = _simulate_all(out_dir, recordings, minutes, seed, min(jobs, recordings), regime)
+    remove_others(out_dir, before, [r["recording"] for r in results])
+    return results
+
+
+def _simulate_all(out_dir, recordings, minutes, seed, jobs, regime) -> list[dict]:
+    """The recordings' summaries, simulated in this process (``jobs`` 1) or in ``jobs`` processes."""
     from tqdm import tqdm
 
-    os.makedirs(out_dir, exist_ok=True)
     seeds = np.random.SeedSequence(seed).spawn(recordings)
     frames = round(minutes * 60 * FRAME_RATE)
     with tqdm(total=recordings * frames, unit="frame", unit_scale=True, desc="simulating") as bar:
