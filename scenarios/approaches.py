@@ -18,7 +18,7 @@ import numpy as np
 
 from warpfrs import PredictedModel
 from warpfrs.collision import Vehicle, check_mode
-from warpfrs.errors import InputError
+from warpfrs.errors import BatchTooLarge, InputError
 from warpfrs.markov_realtime import RealtimeMarkov
 from warpfrs.realtime import RealtimeFRS
 
@@ -118,14 +118,25 @@ class Approaches:
         return scored, frs if keep_frs else None
 
     def _batched(self, realtime, firsts, states, plans, vehicles, keep_frs):
-        """`realtime.assess` over any number of vehicles, `batch` at a time."""
-        size = realtime.batch
+        """`realtime.assess` over any number of vehicles, `batch` at a time; a call whose vehicles
+        occupy more cells than the kernels can index is split in halves until each part fits."""
         p_step, frs = [], []
-        for s in range(0, len(firsts), size):
-            part = slice(s, s + size)
-            p_step.append(realtime.assess(firsts[part], states[part], plans[part], vehicles[part]))
+
+        def call(part: slice):
+            try:
+                p_step.append(realtime.assess(firsts[part], states[part], plans[part], vehicles[part]))
+            except BatchTooLarge:
+                if part.stop - part.start == 1:
+                    raise
+                middle = (part.start + part.stop) // 2
+                call(slice(part.start, middle))
+                call(slice(middle, part.stop))
+                return
             if keep_frs:
                 frs.append(realtime.marginals())
+
+        for s in range(0, len(firsts), realtime.batch):
+            call(slice(s, min(s + realtime.batch, len(firsts))))
         return np.concatenate(p_step), np.concatenate(frs) if keep_frs else None
 
     def _device(self, marginal: np.ndarray):

@@ -10,7 +10,7 @@ from warpfrs import support
 from warpfrs.collision import Vehicle
 from warpfrs.constraints import Constraints
 from warpfrs.engine import Engine, box_args
-from warpfrs.errors import InputError
+from warpfrs.errors import InputError, finite
 from warpfrs.frs import propagate
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
@@ -188,6 +188,32 @@ def test_moves_may_alternate_between_kernels():
         np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
 
 
+def test_branchless_step_where_a_velocity_cell_admits_almost_nothing():
+    """A lane-changing car of US-101 (vy 0.79 m/s) under the shipped weights' mixture, whose narrow
+    lateral mode (std 0.024 m/s^2) leaves velocity cells whose admissible inputs sum to a denormal
+    float32: a reciprocal of that overflowed, and the GPU form multiplied the infinite shares by the
+    zero mass of those cells (NaN from step 2 on, P_k lost). Both forms must agree with the engine."""
+    model = PredictedModel(
+        weights=[[0.002, 0.998, 0.0]] * 5,
+        mean=[[[-1.508, 0.052], [-1.464, 0.265], [-1.432, -0.045]], [[-0.7, -0.041], [-0.646, 0.259], [-0.581, -0.633]],
+              [[0.426, -0.091], [0.623, -0.011], [0.236, -0.806]], [[0.704, -0.054], [1.056, -0.233], [-0.286, -0.724]],
+              [[0.76, -0.153], [1.033, -0.34], [-0.445, -0.499]]],
+        std=[[[0.613, 0.173], [0.381, 0.101], [0.518, 0.222]], [[0.591, 0.088], [0.381, 0.024], [0.266, 0.083]],
+             [[1.819, 0.376], [1.365, 0.059], [1.394, 1.591]], [[2.587, 0.359], [2.115, 0.094], [1.758, 0.744]],
+             [[1.323, 0.138], [1.522, 0.092], [1.15, 0.215]]],
+        rho=[[-0.292, -0.301, -0.375], [-0.239, -0.343, -0.317], [-0.41, -0.375, -0.322], [-0.461, -0.384, -0.163],
+             [-0.535, -0.359, -0.177]])
+    state = [0.0, 0.0, 18.135, 0.79]
+    ego = [[-0.089, 2.541], [8.018, 2.541], [16.125, 2.541], [24.233, 2.541], [32.34, 2.541]]
+    engine = Engine(Grid.moving_wide(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
+    exact = propagate(model, Initial(state=state), ego, engine=engine)
+    assert exact.collision_step[4] > 0.5  # the case keeps its mass: the lost P_k were large
+    for branchless in (False, True):
+        realtime = RealtimeFRS(engine, steps=5, kernel="factored", branchless=branchless)
+        np.testing.assert_allclose(realtime.assess([model], [state], [ego])[0], exact.collision_step, atol=2e-6)
+        assert np.isfinite(realtime.p.numpy()).all()
+
+
 @pytest.mark.parametrize("case", range(6))
 def test_branchless_kernels_on_the_cpu(case):
     """The GPU form of the factored step (loads masked rather than skipped), with runs of 1 to 4
@@ -286,3 +312,10 @@ def test_boxes_per_vehicle_and_marginals(device, form, collision):
         np.testing.assert_allclose(frs[b], expected.position, atol=2e-6)
     as_car = propagate(models[1], Initial(state=states[1]), plans[1], engine=engine, collision=collision)
     assert np.abs(got[1] - as_car.collision_step).max() > 1e-3  # the truck's own box changes the answer
+
+
+def test_a_non_finite_result_is_withheld():
+    p = np.array([[0.1, 0.2], [0.0, 0.3]])
+    assert finite(p) is p
+    with pytest.raises(FloatingPointError, match="1 non-finite"):
+        finite(np.array([[0.1, np.nan]]))

@@ -5,8 +5,10 @@ from fake_predictor import RecordingPredictor
 
 from predictor.data.features import build_features
 from scenarios import risk_loop
+from scenarios.approaches import Approaches
 from scenarios.cutin import CutIn
 from warpfrs import Axis, Grid
+from warpfrs.errors import BatchTooLarge
 
 K = risk_loop.STEPS
 
@@ -65,3 +67,33 @@ def test_stop_above_skips_times_after_the_crossing(engine):
         first = np.flatnonzero(p > risk_loop.THRESHOLD)[0]
         assert np.all(np.isnan(p[first + 1:])) and np.all(np.isfinite(p[:first + 1]))
         assert r.calls[name] == first + 1
+
+
+class _Limited:
+    """A stand-in real-time path that refuses calls of more than `fit` vehicles, as a grid too large for
+    the kernels' 32-bit indexing does, and answers each vehicle with its own state's first entry."""
+
+    def __init__(self, batch: int, fit: int):
+        self.batch, self.fit, self.calls = batch, fit, []
+
+    def assess(self, firsts, states, plans, vehicles):
+        self.calls.append(len(states))
+        if len(states) > self.fit:
+            raise BatchTooLarge("batch: too many occupied cells")
+        self._last = np.array([[s[0]] * 2 for s in states])
+        return self._last
+
+    def marginals(self):
+        return self._last[:, :, None] + 0.5
+
+
+def test_a_call_too_large_for_the_kernels_is_split_until_it_fits(engine):
+    approaches = Approaches(engine, names=("predicted",), steps=2)
+    states = [[float(i), 0.0, 0.0, 0.0] for i in range(11)]
+    limited = _Limited(batch=8, fit=3)
+    p, frs = approaches._batched(limited, [None] * 11, states, [None] * 11, [None] * 11, keep_frs=True)
+    np.testing.assert_array_equal(p[:, 0], np.arange(11))  # every vehicle once, in order
+    np.testing.assert_array_equal(frs[:, 0, 0], np.arange(11) + 0.5)
+    assert limited.calls == [8, 4, 2, 2, 4, 2, 2, 3]  # 8 -> 4 + 4 -> 2 + 2 each; the last 3 fit
+    with pytest.raises(BatchTooLarge):
+        approaches._batched(_Limited(batch=8, fit=0), [None], states[:1], [None], [None], keep_frs=False)

@@ -33,7 +33,7 @@ import numpy as np
 from warpfrs.batching import Packed, Plans, velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import Engine, check_memory
-from warpfrs.errors import InputError
+from warpfrs.errors import BatchTooLarge, InputError, finite
 from warpfrs.guard import OneCaller
 from warpfrs.initial import point_cells
 from warpfrs.kernels import lattice, staging
@@ -141,8 +141,8 @@ class RealtimeMarkov:
             self._staged = first.tobytes()
         sizes = host["offsets"][:, -1].astype(np.int64)
         if self._capacity is None or np.any(sizes > self._capacity):
-            self._resize(sizes if self._capacity is None
-                         else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64)))
+            grown = sizes if self._capacity is None else np.maximum(sizes, (1.25 * self._capacity).astype(np.int64))
+            self._resize(grown if grown.sum() * e.inputs.size < 2 ** 31 else sizes)  # room to grow if it fits
         host["start"][:count] = initial_inputs(e.inputs, accels)
         host["mass"][:count] = 0.0
         vehicle, cell = np.nonzero(live)
@@ -157,7 +157,7 @@ class RealtimeMarkov:
         self.replay()
         self.wp.synchronize_device(e.device)
         self._count = count
-        return self._summary[:count].copy()
+        return finite(self._summary[:count].copy())
 
     def marginals(self) -> np.ndarray:
         """The last call's FRS summed over velocities, (count, K + 1, nx, ny) float64: steps 0..K of
@@ -212,8 +212,8 @@ class RealtimeMarkov:
         e, wp = self.engine, self.wp
         slots = int(capacity.sum())
         if slots * e.inputs.size >= 2 ** 31:  # the kernels index the store in 32 bits
-            raise InputError(f"batch: {self.batch} vehicles exceed the kernels' 32-bit indexing on this grid; "
-                             "split the batch")
+            raise BatchTooLarge(f"batch: {self.batch} vehicles' {slots:,} occupied cells exceed the kernels' "
+                                "32-bit indexing on this grid; split the batch")
         check_memory({e.device: 4 * e.inputs.size * slots}, "batch",
                      f"the chain of {self.batch} vehicles' {slots:,} occupied cells")
         firsts = np.concatenate([[0], np.cumsum(capacity)[:-1]]).astype(np.int32)

@@ -30,7 +30,7 @@ from warpfrs.batching import Plans as _Plans
 from warpfrs.batching import velocity_sources
 from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
 from warpfrs.engine import BUCKETS, Engine, check_memory
-from warpfrs.errors import InputError
+from warpfrs.errors import BatchTooLarge, InputError, finite
 from warpfrs.guard import OneCaller
 from warpfrs.initial import Initial, point_cells
 from warpfrs.kernels import collision as collision_kernels
@@ -104,7 +104,7 @@ class RealtimeFRS:
         nvel = engine.grid.vx.n * engine.grid.vy.n
         per_vehicle = n * max(K + 1, 2 * engine.inputs.ax.n)  # entries of p, and of h with room to grow
         if B * per_vehicle >= 2 ** 31:  # the step kernels index p and h in 32 bits
-            raise InputError(f"batch: {B} vehicles exceed the kernels' 32-bit indexing on this grid; "
+            raise BatchTooLarge(f"batch: {B} vehicles exceed the kernels' 32-bit indexing on this grid; "
                              f"split the batch (at most {(2 ** 31 - 1) // per_vehicle} a call)")
         engine.check_budget(steps)
         shares = B * K * n_u * nvel if self.kernel != "scatter" else 0
@@ -215,7 +215,7 @@ class RealtimeFRS:
         for b, (pk, _) in exact.items():
             p_step[b] = pk
         self._last = (count, states, exact)
-        return p_step
+        return finite(p_step)
 
     def marginals(self) -> np.ndarray:
         """The last call's FRS summed over velocities, (count, K + 1, nx, ny) float64: steps

@@ -210,11 +210,13 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
                 total += wp.where((admitted >> a) & 1 != 0, q[r, a * n_ay + jb], 0.0)
         if ib == 0:
             z[r, v] = total
-        inverse = wp.where(total > 0.0, 1.0 / wp.where(total > 0.0, total, 1.0), 0.0)
+        # q / total, not q times 1 / total: a denormal total's reciprocal overflows to inf, and the
+        # branchless step multiplies every share, also those of cells without mass
+        held = wp.where(total > 0.0, total, 1.0)
         admitted = bits[ib, v]
         for a in range(n_ax):
             c[((r * n_ay + ib) * n_ax + a) * z.shape[1] + v] = wp.where(
-                (admitted >> a) & 1 != 0, q[r, a * n_ay + ib] * inverse, 0.0)
+                (admitted >> a) & 1 != 0 and total > 0.0, q[r, a * n_ay + ib] / held, 0.0)
 
     @wp.func
     def lateral_line(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
