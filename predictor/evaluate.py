@@ -11,6 +11,11 @@ pair argmax P(lat), argmax P(lon)) and d_nk = ||\hat y_nk - y_nk|| in m:
 - calibration: share of y_nk inside the 1-sigma / 2-sigma ellipse of the most probable mode
   (Mahalanobis distance <= 1 / <= 2); a calibrated 2-D normal gives 1 - e^{-1/2} = 39.3% and
   1 - e^{-2} = 86.5%.
+
+LC-LSTM alone (`maneuver_scores`): the confusion table of the labels against the most probable
+maneuver argmax P(m | X), its accuracy (share of samples on the diagonal) and balanced accuracy (the
+mean over the labels present of the share of their samples recognised, which equals the accuracy on
+a balanced set).
 """
 from __future__ import annotations
 
@@ -21,7 +26,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from predictor.constants import DT
+from predictor.constants import DT, MANEUVERS
 from predictor.distributions import BivariateNormalMixture
 from predictor.models.inputs import Batch
 
@@ -60,6 +65,48 @@ def evaluate(mixture_of: Callable[[Batch], BivariateNormalMixture], data: Batch,
     return Metrics(rmse=float(np.sqrt((d ** 2).mean(0)).mean()), ade=float(d.mean()), fde=float(d[:, -1].mean()),
                    nll=float(nll.mean()), inside_1sigma=(m2 <= 1).mean(0).tolist(),
                    inside_2sigma=(m2 <= 4).mean(0).tolist(), nll_per_step=nll.mean(0).tolist())
+
+
+@dataclass
+class ManeuverScores:
+    confusion: list[list[int]]  # (3, 3) sample counts [label][most probable maneuver], keep / left / right
+
+    @property
+    def accuracy(self) -> float:
+        c = np.asarray(self.confusion)
+        return float(np.trace(c) / c.sum())
+
+    @property
+    def balanced_accuracy(self) -> float:
+        c = np.asarray(self.confusion)
+        present = c.sum(1) > 0
+        return float((np.diag(c)[present] / c.sum(1)[present]).mean())
+
+    def table(self) -> dict:
+        return {"accuracy": self.accuracy, "balanced_accuracy": self.balanced_accuracy, "confusion": self.confusion}
+
+
+@torch.no_grad()
+def maneuver_scores(probs_of: Callable[[Batch], torch.Tensor], data: Batch, batch_size: int = 1024,
+                    device="cpu") -> ManeuverScores:
+    """Confusion of the labels against argmax `probs_of(batch)` ((B, 3) P(m | X))."""
+    assert data.has_targets
+    M = len(MANEUVERS)
+    counts = torch.zeros(M * M, dtype=torch.long)
+    for s in range(0, len(data), batch_size):
+        part = data[s:s + batch_size].to(device)
+        counts += torch.bincount((part.label * M + probs_of(part).argmax(-1)).cpu(), minlength=M * M)
+    return ManeuverScores(counts.reshape(M, M).tolist())
+
+
+def format_maneuvers(m: ManeuverScores) -> str:
+    """LC-LSTM's confusion table and accuracies as text."""
+    width = max(map(len, MANEUVERS)) + 2
+    lines = [f"LC-LSTM maneuvers: accuracy {100 * m.accuracy:.1f}%, balanced accuracy "
+             f"{100 * m.balanced_accuracy:.1f}% (rows: label, columns: most probable maneuver)",
+             f"{'':{width}}" + "".join(f"{name:>{width}}" for name in MANEUVERS)]
+    lines += [f"{name:{width}}" + "".join(f"{n:>{width}}" for n in row) for name, row in zip(MANEUVERS, m.confusion)]
+    return "\n".join(lines)
 
 
 def format_table(a: Metrics, cs: Metrics, n: int) -> str:

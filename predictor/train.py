@@ -5,6 +5,13 @@ NLL of the positions propagated from its accelerations (eq. nll-revised, per ste
 CS-LSTM on its position NLL plus its two maneuver cross-entropies. The input statistics are fitted
 on the training split and stored in the model's config. Without a validation file, a share of the
 training vehicles (never part of a vehicle) is held out for validation.
+
+Fine-tuning (`init`) starts from a trained model: its config, with the input statistics of the data
+it was trained on, and its weights. The statistics are kept rather than refitted: the weights were
+learned on inputs standardised with them, so refitting on new data would move every input under the
+first layers and the run would no longer start from the trained model (they only rescale, so the
+first layers can absorb a different spread). The validation loss of the initial model is the
+history's epoch 0, and it is kept when no epoch improves on it.
 """
 from __future__ import annotations
 
@@ -12,7 +19,7 @@ import copy
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -40,6 +47,8 @@ class TrainConfig:
                 raise InputError(f"{name}: must be at least 1, got {getattr(self, name)}")
         if not 0 < self.val_fraction < 1:
             raise InputError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
+        if not self.lr > 0:
+            raise InputError(f"lr: must be positive, got {self.lr}")
 
     @classmethod
     def tiny(cls) -> TrainConfig:
@@ -74,6 +83,13 @@ def split_by_vehicle(groups: np.ndarray, fraction: float, seed: int) -> tuple[np
     return np.flatnonzero(~in_val), np.flatnonzero(in_val)
 
 
+def join(batches: list[Batch]) -> Batch:
+    """One batch of the samples of `batches` (with targets), in order."""
+    if len(batches) == 1:
+        return batches[0]
+    return Batch(**{f.name: torch.cat([getattr(b, f.name) for b in batches]) for f in fields(Batch)})
+
+
 @torch.no_grad()
 def mean_loss(model, batch: Batch, batch_size: int) -> float:
     """Loss averaged over all samples of `batch` (evaluated in chunks)."""
@@ -86,30 +102,43 @@ def mean_loss(model, batch: Batch, batch_size: int) -> float:
 
 
 def train(name: str, data: Batch, val: Batch, cfg: TrainConfig, device: torch.device,
-          overrides: dict | None = None, progress: bool = True):
+          overrides: dict | None = None, progress: bool = True, init: torch.nn.Module | None = None):
     """Train model `name` (a key of MODELS) -> (model with the best validation loss, history).
 
     Args:
         data, val: training and validation samples with targets.
-        overrides: config fields to change from the model's paper preset (e.g. variance_rule).
+        overrides: config fields to change from the model's paper preset, or from `init`'s config
+            (e.g. variance_rule).
         progress: show a tqdm bar per epoch.
+        init: a trained `name` model to fine-tune (see the module docstring); None trains from scratch.
 
     Returns:
         The model (eval mode, on `device`) and a list of per-epoch dicts: epoch, train_loss,
-        val_loss, seconds (since the start).
+        val_loss, seconds (since the start); with `init`, epoch 0 is the initial model.
     """
     if name not in MODELS:
         raise InputError(f"model: unknown model {name!r} (known: {', '.join(MODELS)})")
+    if init is not None and init.name != name:
+        raise InputError(f"init: holds a {init.name} model, expected {name}")
     if len(data) == 0 or len(val) == 0:
         raise InputError("training and validation sets must not be empty")
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     cls = MODELS[name]
-    model_cfg = dataclasses.replace(cls.Config.paper(), stats=InputStats.fit(data), **(overrides or {}))
-    model = cls(model_cfg).to(device)
+    if init is None:
+        model = cls(dataclasses.replace(cls.Config.paper(), stats=InputStats.fit(data), **(overrides or {})))
+    else:
+        model = cls(dataclasses.replace(init.cfg, **(overrides or {})))
+        model.load_state_dict(init.state_dict())
+    model = model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     data, val = data.to(device), val.to(device)
     best, best_state, history, stale, start = math.inf, None, [], 0, time.monotonic()
+    if init is not None:
+        best, best_state = mean_loss(model, val, 4 * cfg.batch_size), copy.deepcopy(model.state_dict())
+        history.append({"epoch": 0, "train_loss": mean_loss(model, data, 4 * cfg.batch_size), "val_loss": best,
+                        "seconds": time.monotonic() - start, "samples_seen": 0})
+        tqdm.write(f"{name} initial model: train loss {history[0]['train_loss']:.4f}, val loss {best:.4f}")
     out_of_time = lambda: cfg.time_limit is not None and time.monotonic() - start > 60 * cfg.time_limit
     for epoch in range(1, cfg.epochs + 1):
         model.train()
