@@ -44,7 +44,7 @@ def workloads(folder: str, models, egos: int) -> list:
     scenes = execution.scenes(folders)
     chosen = assess.egos(scenes, ["all"], *WINDOW)[:egos]
     ids = " ".join(f"{scenes[s].recording.id}:{scenes[s].tracks[k].id}" for s, k in chosen)
-    common = f"--grid paper --device {models.device}"
+    common = f"--grid moving --device {models.device}"
     return [
         ("calibrate, predicted",
          f"warpfrs calibrate {folder} --samples 128 --ghosts {GHOSTS} --approaches predicted {common}",
@@ -94,7 +94,7 @@ def main() -> None:
     ap.add_argument("--json", help="write the table to OUT.json")
     args = ap.parse_args()
     models = execution.Models(args.device, execution.Recipe("predictor.api:Predictor.load",
-                                                            (str(DEFAULT_LC), str(DEFAULT_A))), Grid.paper())
+                                                            (str(DEFAULT_LC), str(DEFAULT_A))), Grid.moving())
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.recording
         if folder is None:
@@ -108,7 +108,8 @@ def main() -> None:
     print(f"\n{platform.node()}: {os.cpu_count()} cores, {cpu_name()}; {started:%Y-%m-%d %H:%M %Z}")
     print(f"load average (1, 5, 15 min) before {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, "
           f"after {end_load[0]:.2f} {end_load[1]:.2f} {end_load[2]:.2f}")
-    print(f"data: {args.recording or 'warpfrs data generate --minutes 2 --seed 0'}; device {args.device}; paper grid\n")
+    print(f"data: {args.recording or 'warpfrs data generate --minutes 2 --seed 0'}; device {args.device}; "
+          "the moving grid (the default)\n")
     heads = ["serial"] + [f"{n} worker{'s' * (n > 1)}" for n in args.workers]
     print("| workload | units | " + " | ".join(f"{h}: units/s (CPU s per unit, cores busy)" for h in heads)
           + f" | {args.workers[-1]} vs {args.workers[0]} | cold start of --workers {args.workers[-1]} (s) |")

@@ -8,7 +8,8 @@ approach warns earlier), averaged over the events where both cross.
 Near-miss twins (``twin_events``): per crash event of a cut-in sweep, the aborted cut-in and the
 wide gap of ``scenarios.cutin``, events that never crash, each assessed at its crash event's
 assessment times (0, 0.2, ... s before the crash time). Per approach and alarm threshold theta
-(``scenarios.scores.THRESHOLDS``, P_col >= theta raises an alarm):
+(``SWEEP_THRESHOLDS``: calibrate's 0.05 .. 0.5 and 0.6 .. 0.9, since a near miss may keep an
+approach above 50%; P_col >= theta raises an alarm):
 
 - first alarm of a run: its first assessment time t_i with P_col(t_i) >= theta; none if no t_i has.
 - warning time of a crash event: its crash time minus its first alarm (s); without an alarm the
@@ -46,6 +47,7 @@ from warpfrs.outputs import atomic_write
 
 PAPER_MEAN_LEAD = 0.76  # s
 FALSE_ALARM_BUDGET = 0.1
+SWEEP_THRESHOLDS = THRESHOLDS + (0.6, 0.7, 0.8, 0.9)
 TWIN_KINDS = {"aborted": aborted_twin, "wide_gap": wide_gap_twin}   # kind -> crash event -> twin event
 
 
@@ -205,7 +207,7 @@ def first_alarm(result, name: str, threshold: float):
     return float(result.times[hit[0]]) if len(hit) else None
 
 
-def warning_table(crashes, twins, thresholds=THRESHOLDS) -> dict:
+def warning_table(crashes, twins, thresholds=SWEEP_THRESHOLDS) -> dict:
     """Approach -> one row per threshold: warned crash events and their share, the mean warning time
     over them (s), twins with an alarm and their share (the false-alarm share); ``crashes`` and
     ``twins`` are LoopResults (module docstring)."""

@@ -112,19 +112,21 @@ TWINS = [run(1.1, predicted=[0, .06, .12, .08, 0, 0], markov=[0] * 6),
          run(1.1, predicted=[0] * 6, markov=[0, .3, .1, 0, 0, 0])]
 # threshold -> (mean warning time s, warned share, false-alarm share)
 EXPECT = {"predicted": {.05: (.7, 1, .5), .1: (.5, 1, .5), .15: (.3, 1, 0), .2: (.3, 1, 0), .3: (.3, .5, 0),
-                        .4: (.3, .5, 0), .5: (.1, .5, 0)},
+                        .4: (.3, .5, 0), .5: (.1, .5, 0), .6: (.1, .5, 0), .7: (None, 0, 0), .8: (None, 0, 0),
+                        .9: (None, 0, 0)},
           "markov": {.05: (.8, 1, .5), .1: (.7, 1, .5), .15: (.6, 1, .5), .2: (.6, 1, .5), .3: (.5, 1, .5),
-                     .4: (.9, .5, 0), .5: (.9, .5, 0)}}
+                     .4: (.9, .5, 0), .5: (.9, .5, 0), .6: (None, 0, 0), .7: (None, 0, 0), .8: (None, 0, 0),
+                     .9: (None, 0, 0)}}
 
 
 def test_warning_table_on_hand_built_series():
     table = sweep.warning_table(CRASHES, TWINS)
     for name, rows in table.items():
-        assert [r["threshold"] for r in rows] == list(sweep.THRESHOLDS)
+        assert [r["threshold"] for r in rows] == list(sweep.SWEEP_THRESHOLDS)
         for r in rows:
             mean, warned, false = EXPECT[name][r["threshold"]]
-            assert (r["mean_warning_time"], r["warned_share"], r["false_alarm_share"]) == pytest.approx(
-                (mean, warned, false)), (name, r)
+            assert (r["warned_share"], r["false_alarm_share"]) == pytest.approx((warned, false)), (name, r)
+            assert r["mean_warning_time"] == (None if mean is None else pytest.approx(mean)), (name, r)
             assert r["warned"] == 2 * warned and r["false_alarms"] == 2 * false
     # P_col = 0.2 alarms at 20% (>=), where t20 (>) does not cross
     assert CRASHES[1].t20("predicted") is None
@@ -173,7 +175,8 @@ def test_cli_sweep_writes_the_twins(tiny_sweep, tmp_path, capsys):
     assert [t["kind"] for t in record["twins"]] == ["aborted", "wide_gap"] * 2
     assert all(t["window"] == pytest.approx(e["crash_time"]) for t, e in zip(record["twins"][::2], record["events"]))
     table = record["warning_vs_false_alarm"]
-    assert set(table) == {"predicted", "markov"} and all(len(rows) == len(sweep.THRESHOLDS) for rows in table.values())
+    assert set(table) == {"predicted", "markov"}
+    assert all(len(rows) == len(sweep.SWEEP_THRESHOLDS) for rows in table.values())
     assert record["false_alarm_budget"] == sweep.FALSE_ALARM_BUDGET
     assert set(record["matched_threshold"]) == {"predicted", "markov"} and set(record["matched_lead"]) == {"markov"}
     for name in ("sweep.png", "twins.png"):

@@ -175,7 +175,7 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
     saved time, sources without mass branch past their loads. With runs of one cell (one vehicle,
     latency-bound) `lateral` takes the second sources after its row loop, which then has no
     branch at all; with longer runs (a batch, throughput-bound) that form measured slower, and so
-    did it in `longitudinal` for both (benchmarks/RESULTS.md, item 22)."""
+    did it in `longitudinal` for both."""
     key = (n_ax, n_ay, branchless, run)
     if key in _SPECIALISED:
         return _SPECIALISED[key]
