@@ -9,9 +9,9 @@ Without `--recording` it simulates a 2-minute recording (`warpfrs data generate 
 them. Per configuration a warm-up pass runs one unit per worker (each worker process builds its
 engine, predictor and approaches and loads its kernels, as with its first unit of a run); then
 timed passes run all units through `scenarios.execution.run` on the same workers, the
-configurations in turn, `--repeat` times, the fastest kept. Reported: units / wall seconds, and
-the CPU seconds this process and the workers spent per unit (what the units cost whatever else
-runs on the machine) and per wall second (the cores they got). "serial" runs the units in this
+configurations one after another, `--repeat` times each, the fastest kept. Reported: units / wall
+seconds, and the CPU seconds this process and the workers spent per unit (what the units cost
+whatever else runs on the machine) and per wall second (the cores they got). "serial" runs the units in this
 process; "N workers" on a local cluster set up as `--workers N` sets it up (N single-threaded
 worker processes). The cold start of a `--workers N` run (cluster, imports, set-up) is timed
 apart. The machine's load average is printed before and after: other processes on the machine
@@ -131,27 +131,27 @@ def main() -> None:
 
 
 def run_all(loads: list, workers: list, repeat: int) -> list:
-    """Every workload serially and on each worker count, `repeat` times in turn (the fastest pass
-    kept), each configuration warmed up first; the cold start on the largest count."""
-    rows = [{"name": name, "command": command, "units": len(units), "seconds": {}, "cpu_seconds": {}}
-            for name, command, units in loads]
-    with contextlib.ExitStack() as stack:
-        configs = [("serial", execution.Options(progress=False), None)]
-        for n in workers:
-            options = execution.Options(workers=n, progress=False)
-            configs.append((f"{n} worker{'s' * (n > 1)}", options, stack.enter_context(execution.connect(options))))
-        for _, options, client in configs:
-            for _, _, units in loads:   # one unit per worker builds its set-up
-                execution.run(units[:1 if client is None else len(client.scheduler_info()["workers"])], {}, options,
-                              client=client)
-        for _ in range(repeat):
-            for row, (_, _, units) in zip(rows, loads):
-                for head, options, client in configs:
+    """Each workload serially and on each worker count in turn, `repeat` timed passes per
+    configuration (the fastest kept), each configuration warmed up first; the cold start on the
+    largest count. A workload's clusters close before the next one starts and this process forgets
+    its set-ups, so that only one workload's engines hold memory at a time."""
+    rows = []
+    for name, command, units in loads:
+        row = {"name": name, "command": command, "units": len(units), "seconds": {}, "cpu_seconds": {}}
+        execution.forget()
+        for n in [None, *workers]:
+            head = "serial" if n is None else f"{n} worker{'s' * (n > 1)}"
+            options = execution.Options(progress=False) if n is None else execution.Options(workers=n, progress=False)
+            with contextlib.ExitStack() as stack:
+                client = None if n is None else stack.enter_context(execution.connect(options))
+                execution.run(units[:1 if n is None else n], {}, options, client=client)  # one unit per worker
+                for _ in range(repeat):
                     seconds, cpu = timed(units, options, client)
                     if seconds < row["seconds"].get(head, np.inf):
                         row["seconds"][head], row["cpu_seconds"][head] = seconds, cpu
-    for row, (_, _, units) in zip(rows, loads):
+        execution.forget()
         row["cold"] = cold_start(workers[-1], units)
+        rows.append(row)
     return rows
 
 

@@ -35,6 +35,18 @@ def parse_approaches(text: str) -> tuple:
     return names
 
 
+def fitted(build, batch: int):
+    """`build(batch)`, a real-time object, with the batch halved while it raises BatchTooLarge (the
+    kernels' indexing or the device's memory); at one vehicle the error stands."""
+    while True:
+        try:
+            return build(batch)
+        except BatchTooLarge:
+            if batch == 1:
+                raise
+            batch = max(batch // 2, 1)
+
+
 class Approaches:
     """The approaches `names` on one engine, with time and call counts per approach.
 
@@ -42,7 +54,8 @@ class Approaches:
         engine: the `Engine` (grid, inputs, dt, mapping, device) every approach runs on.
         names: which of `APPROACHES` to run.
         collision: "product" or "first_hit".
-        batch: vehicles per real-time call (the predicted approach).
+        batch: vehicles per real-time call, at most; halved while the kernels' indexing or the
+            device's memory refuse it (`fitted`).
         steps: K, FRS steps per assessment.
         ego: the ego's box (default 4 m x 2 m).
     """
@@ -51,9 +64,11 @@ class Approaches:
                  steps: int = 5, ego: Vehicle = None):
         self.engine, self.names, self.steps, self.ego = engine, tuple(names), steps, ego or Vehicle()
         self.collision = check_mode(collision)
-        self.realtime = (RealtimeFRS(engine, steps, modes=3, batch=batch, collision=collision, ego=self.ego)
+        self.realtime = (fitted(lambda b: RealtimeFRS(engine, steps, modes=3, batch=b, collision=collision,
+                                                      ego=self.ego), batch)
                          if "predicted" in self.names else None)
-        self.markov = (RealtimeMarkov(engine, steps, batch=batch, collision=collision, ego=self.ego)
+        self.markov = (fitted(lambda b: RealtimeMarkov(engine, steps, batch=b, collision=collision, ego=self.ego),
+                              batch)
                        if any(n in MARKOV_STARTS for n in self.names) else None)
         self.seconds = dict.fromkeys(self.names, 0.0)
         self.calls = dict.fromkeys(self.names, 0)

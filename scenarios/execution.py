@@ -85,6 +85,12 @@ def memo(factory: Callable, *args):
     return value
 
 
+def forget() -> None:
+    """Drop what `memo` keeps in this process, e.g. between the workloads of a benchmark, so that one
+    workload's set-up does not hold memory during the next."""
+    _MEMO.clear()
+
+
 @dataclass(frozen=True)
 class Recipe:
     """A picklable way to build an object in any process: `factory` ("module:qualified.name"),

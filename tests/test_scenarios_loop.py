@@ -5,7 +5,7 @@ from fake_predictor import RecordingPredictor
 
 from predictor.data.features import build_features
 from scenarios import risk_loop
-from scenarios.approaches import Approaches
+from scenarios.approaches import Approaches, fitted
 from scenarios.cutin import CutIn
 from warpfrs import Axis, Grid
 from warpfrs.errors import BatchTooLarge
@@ -97,3 +97,17 @@ def test_a_call_too_large_for_the_kernels_is_split_until_it_fits(engine):
     assert limited.calls == [8, 4, 2, 2, 4, 2, 2, 3]  # 8 -> 4 + 4 -> 2 + 2 each; the last 3 fit
     with pytest.raises(BatchTooLarge):
         approaches._batched(_Limited(batch=8, fit=0), [None], states[:1], [None], [None], keep_frs=False)
+
+
+def test_a_batch_the_device_cannot_hold_is_built_smaller():
+    sizes = []
+
+    def build(batch):
+        sizes.append(batch)
+        if batch > 10:
+            raise BatchTooLarge("batch: a batch of 64 vehicles x 5 steps needs 5 GiB of memory")
+        return batch
+
+    assert fitted(build, 64) == 8 and sizes == [64, 32, 16, 8]
+    with pytest.raises(BatchTooLarge):
+        fitted(lambda batch: build(100), 4)

@@ -289,12 +289,12 @@ def _over_budget(grid: Grid, inputs: Inputs, steps: int, joint: bool, device: st
     return memory_shortfall(needs, f"a run of {steps:,} steps on {n:,} states")
 
 
-def check_memory(needs: dict, key: str, what: str) -> None:
-    """InputError naming `key` when `what` needs more bytes than a device has available; `needs`
-    maps Warp devices to bytes."""
+def check_memory(needs: dict, key: str, what: str, error=InputError) -> None:
+    """`error` (an InputError) naming `key` when `what` needs more bytes than a device has available;
+    `needs` maps Warp devices to bytes."""
     problem = memory_shortfall(needs, what)
     if problem:
-        raise InputError(f"{key}: {problem}")
+        raise error(f"{key}: {problem}")
 
 
 def memory_shortfall(needs: dict, what: str):

@@ -12,8 +12,9 @@ class InputError(ValueError):
 
 
 class BatchTooLarge(InputError):
-    """A real-time call holds more vehicles than the kernels' 32-bit indexing allows on its grid;
-    the same vehicles in smaller calls fit (`scenarios.approaches` splits them)."""
+    """A real-time batch holds more vehicles than the kernels' 32-bit indexing or the device's memory
+    allows on its grid; the same vehicles in smaller batches may fit (`scenarios.approaches` builds
+    smaller real-time objects and splits calls)."""
 
 
 def finite(p_step):

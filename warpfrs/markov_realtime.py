@@ -69,7 +69,8 @@ class RealtimeMarkov:
         B, K = self.batch, self.steps
         pairs = [(g.x.n * g.vx.n, engine.inputs.ax.n), (g.y.n * g.vy.n, engine.inputs.ay.n)]
         engine.check_budget(K)
-        check_memory({dev: 4 * K * B * sum(n for n, _ in pairs)}, "batch", f"a batch of {B} vehicles x {K} steps")
+        check_memory({dev: 4 * K * B * sum(n for n, _ in pairs)}, "batch", f"a batch of {B} vehicles x {K} steps",
+                     BatchTooLarge)
         self._norm, self._chosen, self._aff, stuck = mixing_tables(engine, self.model.priorities(engine.inputs),
                                                                    self.model.gamma)
         self._stuck_cells = int(stuck.any())
@@ -215,7 +216,7 @@ class RealtimeMarkov:
             raise BatchTooLarge(f"batch: {self.batch} vehicles' {slots:,} occupied cells exceed the kernels' "
                                 "32-bit indexing on this grid; split the batch")
         check_memory({e.device: 4 * e.inputs.size * slots}, "batch",
-                     f"the chain of {self.batch} vehicles' {slots:,} occupied cells")
+                     f"the chain of {self.batch} vehicles' {slots:,} occupied cells", BatchTooLarge)
         firsts = np.concatenate([[0], np.cumsum(capacity)[:-1]]).astype(np.int32)
         self._capacity, self._planes, self._first_slots = capacity, slots, [int(f) for f in firsts]
         self._firsts = wp.array(firsts, dtype=wp.int32, device=e.device)

@@ -108,7 +108,8 @@ class RealtimeFRS:
                              f"split the batch (at most {(2 ** 31 - 1) // per_vehicle} a call)")
         engine.check_budget(steps)
         shares = B * K * n_u * nvel if self.kernel != "scatter" else 0
-        check_memory({dev: 4 * (2 * B * per_vehicle + shares)}, "batch", f"a batch of {B} vehicles x {K} steps")
+        check_memory({dev: 4 * (2 * B * per_vehicle + shares)}, "batch", f"a batch of {B} vehicles x {K} steps",
+                     BatchTooLarge)
         self._in = _Packed(wp, dev, {
             "weights": (wp.float64, (B * K, modes)), "mean": (wp.float64, (B * K, modes, 2)),
             "std": (wp.float64, (B * K, modes, 2)), "rho": (wp.float64, (B * K, modes)),
