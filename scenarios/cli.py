@@ -461,20 +461,15 @@ def _calibrate(args) -> int:
         print(scores.format_summary(result["approaches"]))
         for name, summary in result["approaches"].items():
             print(f"  {name}: {summary['ghosts_per_second']} ghosts/s")
-    status = report.finish("calibrate", options.out)
-    if status:
-        return status
-    if args.json:
-        write_json(args.json, result)
-    if args.plot:
+
+    def plot(path):
         from scenarios.plots import reliability_figure
 
-        reliability_figure(args.plot, result["approaches"],
+        reliability_figure(path, result["approaches"],
                            f"Reliability on {', '.join(args.folders)}: {counts['ghosts']} ghosts, {args.collision}")
-    for path in (args.json, args.plot):
-        if path:
-            print(f"wrote {path}")
-    return 0
+
+    return _finish(report, "calibrate", options.out, [(args.json, lambda path: write_json(path, result)),
+                                                      (args.plot, plot)])
 
 
 def _assess(args) -> int:
@@ -524,16 +519,19 @@ def _assess(args) -> int:
     elif records:
         output = {"assessments": records, "summary": assess.totals(records)}
         print("\n".join(assess.describe_totals(output["summary"])))
-    status = report.finish("assess", options.out)
+    return _finish(report, "assess", options.out, [(args.json, lambda path: write_json(path, output)),
+                                                   (args.plot, lambda path: assess.figure(path, result)),
+                                                   (args.rerun, lambda path: assess.write_rerun(path, result))])
+
+
+def _finish(report, command: str, out, writes) -> int:
+    """The exit status of a run over units: its failures' (then nothing is written), else 0 after
+    writing each (path, write) of `writes` whose path was given."""
+    status = report.finish(command, out)
     if status:
         return status
-    if args.json:
-        write_json(args.json, output)
-    if args.plot:
-        assess.figure(args.plot, result)
-    if args.rerun:
-        assess.write_rerun(args.rerun, result)
-    for path in (args.json, args.plot, args.rerun):
+    for path, write in writes:
         if path:
+            write(path)
             print(f"wrote {path}")
     return 0
