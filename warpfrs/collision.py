@@ -46,6 +46,15 @@ def check_plan(ego_positions, steps: int) -> np.ndarray:
     return numbers(ego_positions, "ego.positions", (steps, 2))
 
 
+def check_plans(ego_positions, count: int, steps: int) -> np.ndarray:
+    """`count` plans as (count, K, 2) float64 (m): checked as one array, and one by one (`check_plan`)
+    only when that fails, so that the message names what is wrong with which plan."""
+    try:
+        return numbers(ego_positions, "ego.positions", (count, steps, 2))
+    except InputError:
+        return np.stack([check_plan(plan, steps) for plan in ego_positions])
+
+
 def check_mode(mode: str) -> str:
     """`mode`, or InputError when it is not one of MODES."""
     if mode not in MODES:

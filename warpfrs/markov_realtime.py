@@ -31,7 +31,7 @@ kernels index the store in 32 bits, which caps a call at about 140 vehicles of t
 import numpy as np
 
 from warpfrs.batching import Packed, Plans, velocity_sources
-from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
+from warpfrs.collision import Vehicle, check_mode, check_plans, half_extents
 from warpfrs.engine import Engine, check_memory
 from warpfrs.errors import BatchTooLarge, InputError, finite
 from warpfrs.guard import OneCaller
@@ -127,7 +127,7 @@ class RealtimeMarkov:
             raise InputError(f"accels, ego_positions: {len(accels)} and {len(ego_positions)} given for {count} states")
         accels = numbers(accels, "accels", (count, 2))
         states = numbers(states, "states", (count, 4))
-        plans = np.stack([check_plan(plan, K) for plan in ego_positions])     # (count, K, 2)
+        plans = check_plans(ego_positions, count, K)                           # (count, K, 2)
         vehicles = vehicles or [self.vehicle] * count
         if len(vehicles) != count or not all(isinstance(v, Vehicle) for v in vehicles):
             raise InputError(f"vehicles: expected {count} Vehicle boxes")

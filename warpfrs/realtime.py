@@ -28,7 +28,7 @@ import numpy as np
 from warpfrs.batching import Packed as _Packed
 from warpfrs.batching import Plans as _Plans
 from warpfrs.batching import velocity_sources
-from warpfrs.collision import Vehicle, check_mode, check_plan, half_extents
+from warpfrs.collision import Vehicle, check_mode, check_plans, half_extents
 from warpfrs.engine import BUCKETS, Engine, check_memory
 from warpfrs.errors import BatchTooLarge, InputError, finite
 from warpfrs.guard import OneCaller
@@ -178,7 +178,7 @@ class RealtimeFRS:
             if not isinstance(m, PredictedModel) or m.weights.shape != (K, self.modes):
                 raise InputError(f"models[{b}]: expected a PredictedModel of {K} steps x {self.modes} maneuvers")
         states = numbers(states, "states", (count, 4))
-        plans = np.stack([check_plan(plan, K) for plan in ego_positions])     # (count, K, 2)
+        plans = check_plans(ego_positions, count, K)                           # (count, K, 2)
         vehicles = vehicles or [self.vehicle] * count
         if len(vehicles) != count or not all(isinstance(v, Vehicle) for v in vehicles):
             raise InputError(f"vehicles: expected {count} Vehicle boxes")
