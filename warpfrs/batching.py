@@ -4,8 +4,10 @@ once per initial box and frame, and the tables of where each velocity cell gets 
 import numpy as np
 
 from warpfrs import support
+from warpfrs.collision import Vehicle, check_plans
 from warpfrs.engine import Engine
 from warpfrs.errors import InputError
+from warpfrs.values import numbers
 
 CACHED_PLANS = 1 << 14  # initial boxes whose steps' regions are kept (~2 kB each on the paper grid)
 
@@ -80,6 +82,25 @@ class Plans:
         for table, part in zip(self.tables, new):
             table[start:end] = part
         self.rows.update((key, start + i) for i, key in enumerate(keys))
+
+
+def check_call(owner: str, firsts_name: str, firsts, states, ego_positions, vehicles, batch: int, steps: int,
+               vehicle: Vehicle) -> tuple:
+    """What every real-time call checks: 1 to `batch` states, as many `firsts` (the models or the
+    start accelerations, named `firsts_name`) and plans; -> (states (count, 4), plans
+    (count, K, 2), the vehicles' boxes, `vehicle` where none are given), or InputError."""
+    count = len(states)
+    if not 0 < count <= batch:
+        raise InputError(f"states: {count} vehicles given; this {owner} takes 1 to {batch} a call")
+    if len(firsts) != count or len(ego_positions) != count:
+        raise InputError(f"{firsts_name}, ego_positions: {len(firsts)} and {len(ego_positions)} given for {count} "
+                         "states")
+    states = numbers(states, "states", (count, 4))
+    plans = check_plans(ego_positions, count, steps)
+    vehicles = vehicles or [vehicle] * count
+    if len(vehicles) != count or not all(isinstance(v, Vehicle) for v in vehicles):
+        raise InputError(f"vehicles: expected {count} Vehicle boxes")
+    return states, plans, vehicles
 
 
 def velocity_sources(engine: Engine) -> tuple:

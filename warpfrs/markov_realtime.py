@@ -30,10 +30,10 @@ kernels index the store in 32 bits, which caps a call at about 140 vehicles of t
 """
 import numpy as np
 
-from warpfrs.batching import Packed, Plans, velocity_sources
-from warpfrs.collision import Vehicle, check_mode, check_plans, half_extents
+from warpfrs.batching import Packed, Plans, check_call, velocity_sources
+from warpfrs.collision import Vehicle, check_mode, half_extents
 from warpfrs.engine import Engine, check_memory
-from warpfrs.errors import BatchTooLarge, InputError, finite
+from warpfrs.errors import BatchTooLarge, finite
 from warpfrs.guard import OneCaller
 from warpfrs.initial import point_cells
 from warpfrs.kernels import lattice, staging
@@ -120,17 +120,10 @@ class RealtimeMarkov:
 
     def _assess(self, accels, states, ego_positions, vehicles) -> np.ndarray:
         e, K, B = self.engine, self.steps, self.batch
+        states, plans, vehicles = check_call("RealtimeMarkov", "accels", accels, states, ego_positions, vehicles, B,
+                                             K, self.vehicle)
         count = len(states)
-        if not 0 < count <= B:
-            raise InputError(f"states: {count} vehicles given; this RealtimeMarkov takes 1 to {B} a call")
-        if len(accels) != count or len(ego_positions) != count:
-            raise InputError(f"accels, ego_positions: {len(accels)} and {len(ego_positions)} given for {count} states")
         accels = numbers(accels, "accels", (count, 2))
-        states = numbers(states, "states", (count, 4))
-        plans = check_plans(ego_positions, count, K)                           # (count, K, 2)
-        vehicles = vehicles or [self.vehicle] * count
-        if len(vehicles) != count or not all(isinstance(v, Vehicle) for v in vehicles):
-            raise InputError(f"vehicles: expected {count} Vehicle boxes")
         index, weight = point_cells(e.grid, e.mapping, states)                 # (count, 16, 4), (count, 16)
         live = weight > 0
         drift, frame = e.grid.drift(states[:, 2:])                            # (count, 2) m/s, cells

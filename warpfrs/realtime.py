@@ -27,8 +27,8 @@ import numpy as np
 
 from warpfrs.batching import Packed as _Packed
 from warpfrs.batching import Plans as _Plans
-from warpfrs.batching import velocity_sources
-from warpfrs.collision import Vehicle, check_mode, check_plans, half_extents
+from warpfrs.batching import check_call, velocity_sources
+from warpfrs.collision import Vehicle, check_mode, half_extents
 from warpfrs.engine import BUCKETS, Engine, check_memory
 from warpfrs.errors import BatchTooLarge, InputError, finite
 from warpfrs.guard import OneCaller
@@ -37,7 +37,7 @@ from warpfrs.kernels import collision as collision_kernels
 from warpfrs.kernels import lattice, reductions, staging
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import BoxIntegrals, PredictedModel
-from warpfrs.values import integer, numbers
+from warpfrs.values import integer
 
 MAX_CELLS = 16  # initial cells of a known state (two per axis under the split mapping)
 KERNELS = ("factored", "scatter", "auto")
@@ -169,19 +169,12 @@ class RealtimeFRS:
 
     def _assess(self, models, states, ego_positions, vehicles) -> np.ndarray:
         e, K, B = self.engine, self.steps, self.batch
-        count = len(models)
-        if not 0 < count <= B:
-            raise InputError(f"models: {count} vehicles given; this RealtimeFRS takes 1 to {B} a call")
-        if len(states) != count or len(ego_positions) != count:
-            raise InputError(f"states, ego_positions: {len(states)} and {len(ego_positions)} given for {count} models")
+        states, plans, vehicles = check_call("RealtimeFRS", "models", models, states, ego_positions, vehicles, B, K,
+                                             self.vehicle)
+        count = len(states)
         for b, m in enumerate(models):
             if not isinstance(m, PredictedModel) or m.weights.shape != (K, self.modes):
                 raise InputError(f"models[{b}]: expected a PredictedModel of {K} steps x {self.modes} maneuvers")
-        states = numbers(states, "states", (count, 4))
-        plans = check_plans(ego_positions, count, K)                           # (count, K, 2)
-        vehicles = vehicles or [self.vehicle] * count
-        if len(vehicles) != count or not all(isinstance(v, Vehicle) for v in vehicles):
-            raise InputError(f"vehicles: expected {count} Vehicle boxes")
         host, rows, cells = self._in.host, count * K, count * MAX_CELLS
         for name in ("weights", "mean", "std", "rho"):
             host[name][:rows] = np.concatenate([getattr(m, name) for m in models])      # (count K, M, ...)

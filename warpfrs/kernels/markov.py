@@ -233,6 +233,16 @@ def lines(L: Lattice, src: Sources, dst: Sources, vx_moves: wp.array3d(dtype=wp.
 
 
 @wp.func
+def load_line(lines: Lines, b: int, r: int, stuck_cells: int):
+    """Row r of vehicle b's `lines`: count, parts, weights and (where the grid has stuck cells,
+    stuck_cells != 0) the sources' velocity cells, loaded together rather than one after another."""
+    vel = wp.vec4i()
+    if stuck_cells != 0:
+        vel = lines.vel[b, r]
+    return lines.count[b, r], lines.part[b, r], lines.weight[b, r], vel
+
+
+@wp.func
 def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, keep: bool, src: Sources, b: int,
            first: int, ix: int, iy: int, ivx: int, ivy: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float),
            stuck_cells: int) -> float:
@@ -259,25 +269,13 @@ def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, kee
             store[u * planes + cell] = 0.0
         return 0.0
     total = float(0.0)
-    for a in range(n_ax):  # (a line's count, terms and weights are loaded together, not one after another)
-        x_line = a * x_pairs + x_pair
-        count_x = X.count[b, x_line]
-        part_x = X.part[b, x_line]
-        weight_x = X.weight[b, x_line]
-        vel_x = wp.vec4i()
-        if stuck_cells != 0:
-            vel_x = X.vel[b, x_line]
+    for a in range(n_ax):
+        count_x, part_x, weight_x, vel_x = load_line(X, b, a * x_pairs + x_pair, stuck_cells)
         for ib in range(n_ay):
             plane = (a * n_ay + ib) * planes
             value = float(0.0)
             if count_x > 0:
-                y_line = ib * y_pairs + y_pair
-                count_y = Y.count[b, y_line]
-                part_y = Y.part[b, y_line]
-                weight_y = Y.weight[b, y_line]
-                vel_y = wp.vec4i()
-                if stuck_cells != 0:
-                    vel_y = Y.vel[b, y_line]
+                count_y, part_y, weight_y, vel_y = load_line(Y, b, ib * y_pairs + y_pair, stuck_cells)
                 for i in range(count_x):
                     for j in range(count_y):
                         if stuck_cells == 0 or norm[0, vel_x[i] * L.n[3] + vel_y[j]] > 0.0:
