@@ -311,28 +311,26 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
     seconds = time.perf_counter() - start
     if pairs:
         record = _print_sweep(pairs, twin_pairs, title, seconds, paper_lead)
-    status = report.finish("sweep", options.out)
-    if status:
-        return status
-    plot_twins = getattr(args, "plot_twins", None)
-    if args.json:
-        sweep.write_json(args.json, record)
-    if args.plot:
+
+    def plot(path):
         from scenarios.plots import sweep_figure
 
-        sweep_figure(args.plot, record["events"], title, x_key, group_key)
-    if plot_twins:
+        sweep_figure(path, record["events"], title, x_key, group_key)
+
+    def plot_twins(path):
         from scenarios.plots import twins_figure
 
-        twins_figure(plot_twins, record, title)
-    if args.rerun:
+        twins_figure(path, record, title)
+
+    def recording(path):
         from scenarios.rerun_log import write_recording
 
-        write_recording(args.rerun, runs, loop.engine.grid)
-    for path in (args.json, args.plot, plot_twins, args.rerun):
-        if path:
-            print(f"wrote {path}")
-    return 0
+        write_recording(path, runs, loop.engine.grid)
+
+    return _finish(report, "sweep", options.out, [(args.json, lambda path: sweep.write_json(path, record)),
+                                                  (args.plot, plot),
+                                                  (getattr(args, "plot_twins", None), plot_twins),
+                                                  (args.rerun, recording)])
 
 
 def _print_sweep(pairs, twin_pairs, title, seconds, paper_lead) -> dict:

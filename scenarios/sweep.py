@@ -132,10 +132,9 @@ def unit(models, approaches: tuple, collision: str, stop_above: bool, events: tu
 
 def units(events, twins, models, approaches: tuple, collision: str, stop_above: bool) -> list:
     """A ``unit`` per event of ``events``, named by it, with its twins of ``twins`` (``twin_events``)."""
-    per = len(twins) // len(events)
     return [execution.Unit(event.name, unit, (models, tuple(approaches), collision, stop_above,
-                                              (event, *twins[i * per:(i + 1) * per])))
-            for i, event in enumerate(events)]
+                                              (event, *(t for t in twins if t.crash == event))))
+            for event in events]
 
 
 def unit_runs(units: list, results: dict) -> tuple:
