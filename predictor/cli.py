@@ -135,7 +135,7 @@ def cmd_eval(args) -> int:
 
         scenes = load_scenes(args.highd)
         vehicles = None if args.split == "all" else split_vehicles(scenes, args.split, args.seed)
-        changes = detect(scenes, predictor.lc.probs, vehicles)
+        changes = detect(scenes, predictor.lc.probs, vehicles, device=device)
         print()
         print(format_detections(changes))
         out["lane_changes"] = summarise(changes)

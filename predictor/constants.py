@@ -17,3 +17,4 @@ GRID_COLS = 3         # left, own, right lane
 CELL = 4.572          # m, 15 ft
 MANEUVERS = ("keep", "left", "right")
 KEEP, LEFT, RIGHT = 0, 1, 2
+INTEGER_LIMIT = 2 ** 53  # float64 holds every integer up to here: larger ids and labels would change

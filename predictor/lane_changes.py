@@ -87,12 +87,13 @@ def inputs_at(scene: Scene, k: int, index: np.ndarray) -> dict:
 
 @torch.no_grad()
 def detect(scenes: list[Scene], probs_of: Callable[[Batch], torch.Tensor], vehicles=None,
-           batch_size: int = 1024) -> list[LaneChange]:
+           batch_size: int = 1024, device="cpu") -> list[LaneChange]:
     """The lane changes of `scenes` with their detection leads.
 
     Args:
         probs_of: batch -> (B, 3) P(keep, left, right | X), e.g. ``LCLSTM.probs``.
         vehicles: a set of (recording id, track id) to assess; None: every vehicle.
+        device: where `probs_of`'s model is; the batches go there.
     """
     found = [(scene, *change) for scene in scenes for change in lane_changes(scene)
              if vehicles is None or (scene.recording.id, scene.tracks[change[0]].id) in vehicles]
@@ -101,7 +102,8 @@ def detect(scenes: list[Scene], probs_of: Callable[[Batch], torch.Tensor], vehic
     parts = [inputs_at(scene, k, np.arange(start, c + 1)) for scene, k, c, start, _ in found]
     arrays = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
     batch = Batch.from_arrays(arrays, targets=False)
-    p = torch.cat([probs_of(batch[s:s + batch_size]).cpu() for s in range(0, len(batch), batch_size)]).numpy()
+    starts = range(0, len(batch), batch_size)
+    p = torch.cat([probs_of(batch[s:s + batch_size].to(device)).cpu() for s in starts]).numpy()
     out, row = [], 0
     for scene, k, c, start, direction in found:
         track, rate = scene.tracks[k], scene.recording.frame_rate

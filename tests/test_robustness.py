@@ -98,6 +98,21 @@ def test_vehicles_of_tracks_meta_without_rows_are_named(tmp_path):
     extract_refused(tmp_path, "01_tracksMeta.csv: 2 vehicle(s) without rows in", "01_tracks.csv: 7, 9")
 
 
+@pytest.mark.parametrize("bad", ["inf", "nan", "1.5"])
+def test_a_bad_number_after_a_blank_line_is_named_at_its_own_row(tmp_path, bad):
+    """Blank lines are skipped by the reader, so the row of a bad cell is counted in the file's lines."""
+    copy_fixture(tmp_path)
+
+    def damage(data):
+        lines = data.decode().split("\n")
+        lines.insert(2, "")
+        lines[10] = bad + lines[10][lines[10].index(","):]
+        return "\n".join(lines).encode()
+
+    rewrite(tmp_path / "01_tracks.csv", damage)
+    extract_refused(tmp_path, "01_tracks.csv, row 10, column frame:", repr(bad))
+
+
 def test_tracks_with_only_a_header_are_refused(tmp_path):
     copy_fixture(tmp_path)
     rewrite(tmp_path / "01_tracks.csv", lambda b: b[:b.index(b"\n") + 1])

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from predictor.constants import INTEGER_LIMIT
 from predictor.data.highd_format import LOWER, UPPER, file_names
 from warpfrs.errors import InputError
 
@@ -26,7 +27,6 @@ TRACKS_USED = ("frame", "id", "x", "y", "xVelocity", "yVelocity", "xAcceleration
 TRACKS_INTEGER = ("frame", "id")
 META_USED = ("id", "width", "height", "class", "drivingDirection")
 META_FRAMES = ("initialFrame", "finalFrame")  # optional: when present, each track must span exactly these
-INTEGER_LIMIT = 2 ** 53  # float64 holds every integer up to here; larger ids would change
 RECORDING_USED = ("id", "frameRate", "upperLaneMarkings", "lowerLaneMarkings")
 
 
@@ -149,7 +149,7 @@ def _read_numeric(path: str, used) -> dict:
     have the header's number of fields, and one row at least."""
     lines = _read_text(path).split("\n")  # data row i is lines[i]; the last line is empty
     header = _header(path, lines[0], used)
-    _check_fields(path, lines, len(header))
+    rows = _check_fields(path, lines, len(header))  # the line of each data row (loadtxt skips blank lines)
     cols = [header.index(c) for c in used]
     try:
         data = np.loadtxt(lines, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
@@ -162,14 +162,14 @@ def _read_numeric(path: str, used) -> dict:
         if integer:
             bad |= (data[:, j] != np.round(data[:, j])) | (np.abs(data[:, j]) > INTEGER_LIMIT)
         if bad.any():
-            row_no = int(np.flatnonzero(bad)[0]) + 1
+            row_no = int(rows[np.flatnonzero(bad)[0]])
             _number(path, name, row_no, next(csv.reader([lines[row_no]]))[header.index(name)], integer=integer)
     return {name: data[:, j] for j, name in enumerate(used)}
 
 
-def _check_fields(path: str, lines: list[str], fields: int) -> None:
-    """``InputError`` unless the data rows ``lines[1:]`` (blank lines aside) each hold ``fields``
-    comma-separated fields, and one row at least does."""
+def _check_fields(path: str, lines: list[str], fields: int) -> np.ndarray:
+    """The indices in ``lines`` of the data rows (``lines[1:]``, blank lines aside), or ``InputError``
+    unless each holds ``fields`` comma-separated fields and one row at least exists."""
     commas = np.fromiter(map(str.count, lines, itertools.repeat(",")), dtype=np.int64, count=len(lines))
     blank = np.zeros(len(lines), dtype=bool)
     blank[[i for i in np.flatnonzero(commas == 0) if not lines[i].strip()]] = True
@@ -179,6 +179,7 @@ def _check_fields(path: str, lines: list[str], fields: int) -> None:
         raise InputError(f"{path}, row {bad[0]}: {commas[bad[0]] + 1} fields, the header has {fields}")
     if blank[1:].all():
         raise InputError(f"{path}: no data rows, only a header")
+    return np.flatnonzero(~blank[1:]) + 1
 
 
 def _locate_bad_cell(path: str, lines: list[str], header: list[str], used) -> None:

@@ -18,7 +18,7 @@ from typing import Mapping
 import numpy as np
 import torch
 
-from predictor.constants import GRID_COLS, GRID_ROWS, HISTORY, HORIZON
+from predictor.constants import GRID_COLS, GRID_ROWS, HISTORY, HORIZON, INTEGER_LIMIT
 from warpfrs.errors import InputError
 
 # Batch field -> array name in samples.npz.
@@ -136,7 +136,7 @@ def whole(a: np.ndarray, name: str, source: str = "samples") -> np.ndarray:
     """A numeric array (`numeric`) as int64, or InputError when a value is not a whole number (a
     fractional label or id is never truncated) or lies beyond 2^53 (where float64 holds no exact integer)."""
     if a.dtype.kind == "f":
-        bad = (a != np.round(a)) | (np.abs(a) > 2.0 ** 53)
+        bad = (a != np.round(a)) | (np.abs(a) > INTEGER_LIMIT)
         if bad.any():
             raise InputError(f"{source}: array {name} must hold whole numbers, found {float(a[bad][0])!r}")
     if a.dtype.kind == "u" and a.size and a.max() > np.iinfo(np.int64).max:
