@@ -127,7 +127,8 @@ class Approaches:
         p_step, frs = self._batched(realtime, firsts, states, plans[:, 0], vehicles, keep_frs or G > 1)
         if G == 1:
             return p_step[:, None], frs if keep_frs else None
-        seen = self.engine.frame_plans(plans, np.asarray(states, dtype=float)[:, None, 2:])  # as the FRS's frame does
+        drift = self.engine.grid.drift(np.asarray(states, dtype=float)[:, 2:])[0]
+        seen = self.engine.frame_plans(plans, drift[:, None])  # as the FRS's frame does
         scored = np.stack([self.engine.collision(self._device(frs[b]), vehicles[b], self.ego, seen[b])
                            for b in range(B)])
         return scored, frs if keep_frs else None

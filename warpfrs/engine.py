@@ -112,12 +112,11 @@ class Engine:
             A.on, A.ego = 1, wp.array(plans.reshape((-1,) + plans.shape[-2:]), dtype=wp.vec2, device=self.device)
         return A
 
-    def frame_plans(self, plans, velocity):
-        """Planned ego centres (..., K, 2) given in the road-anchored grid frame, as seen from the
-        grid frame of a vehicle starting at `velocity` (..., 2): at step k shifted back by
-        drift k dt (nothing in the road frame)."""
+    def frame_plans(self, plans, drift):
+        """Planned ego centres (..., K, 2) given in the road-anchored grid frame, as seen from a
+        grid frame moving at `drift` (..., 2) m/s (`Grid.drift` of the vehicle's initial velocity):
+        at step k shifted back by drift k dt (nothing in the road frame, whose drift is 0)."""
         plans = np.asarray(plans, dtype=float)
-        drift, _ = self.grid.drift(velocity)
         t = self.dt * np.arange(1, plans.shape[-2] + 1)
         return plans - np.asarray(drift)[..., None, :] * t[:, None]
 

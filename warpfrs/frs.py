@@ -77,7 +77,8 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
     engine.check_budget(steps, joint=isinstance(model, MarkovModel))
     vehicle, ego = vehicle or Vehicle(), ego or Vehicle()
     p0 = initial.distribution(engine.grid, engine.mapping)
-    plans = engine.frame_plans(ego_positions, initial.velocity)  # the plan as the grid frame sees it
+    drift = engine.grid.drift(initial.velocity)[0]
+    plans = engine.frame_plans(ego_positions, drift)  # the plan as the grid frame sees it
     absorb = engine.absorber(plans if collision == "first_hit" else None, vehicle, ego, initial.velocity)
     p, outside, stuck, q, hit = model.run(engine, p0, steps, kernel, absorb)
     marginal = engine.position_marginal(p)
@@ -89,7 +90,7 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
     return Result(p=p.numpy().reshape((steps + 1,) + g.shape), outside=outside, stuck=stuck,
                   q=q.reshape((steps,) + engine.inputs.shape), collision_step=p_step,
                   collision=float(combine(p_step, collision)), hit=hit, mode=collision,
-                  drift=g.drift(initial.velocity)[0], position=marginal.numpy().reshape(steps + 1, g.x.n, g.y.n))
+                  drift=drift, position=marginal.numpy().reshape(steps + 1, g.x.n, g.y.n))
 
 
 def _check_steps(model, steps) -> int:

@@ -141,7 +141,7 @@ class RealtimeMarkov:
         host["mass"][:count] = 0.0
         vehicle, cell = np.nonzero(live)
         np.add.at(host["mass"], (vehicle, self._initial_slots(vehicle, index[vehicle, cell])), weight[vehicle, cell])
-        host["ego"][:count] = e.frame_plans(plans, states[:, 2:])            # as each grid frame sees them
+        host["ego"][:count] = e.frame_plans(plans, drift)                    # as each grid frame sees them
         host["half"][:count] = [half_extents(v, self.ego_size) for v in vehicles]
         host["drift"][:count], host["frame"][:count] = drift, frame
         # A stamp comes back after 2^31 - 1 calls; marks it finds then are of pairs in the regions,

@@ -183,7 +183,7 @@ class RealtimeFRS:
         host["cell_index"][:cells] = np.where(weight > 0, flat, -1).ravel()
         host["cell_mass"][:cells] = weight.ravel()
         drift, frame = e.grid.drift(states[:, 2:])                            # (count, 2) m/s, cells
-        plans = e.frame_plans(plans, states[:, 2:])                           # as each grid frame sees them
+        plans = e.frame_plans(plans, drift)                                    # as each grid frame sees them
         host["ego"][:count] = plans
         host["half"][:count] = [half_extents(v, self.ego_size) for v in vehicles]
         host["drift"][:count], host["frame"][:count] = drift, frame
