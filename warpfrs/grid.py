@@ -65,6 +65,11 @@ class Axis:
         """Cell centres, float64, shape (n,)."""
         return self.lo + self.step * np.arange(self.n)
 
+    def nearest(self, values) -> np.ndarray:
+        """Indices (int, the shape of `values`) of the cells whose centres are nearest, clamped to the axis."""
+        cell = np.floor((np.asarray(values, dtype=float) - self.lo) / self.step + 0.5)
+        return np.clip(cell, 0, self.n - 1).astype(int)
+
     def admissible(self, value: float) -> bool:
         """Whether a velocity lies in [lo - step/2, hi + step/2], the range kept by admissibility."""
         return self.lo - self.step / 2 <= value <= self.hi + self.step / 2
@@ -148,8 +153,7 @@ class Grid:
         v = np.asarray(velocity, dtype=float)
         if self.frame == "road":
             return np.zeros(v.shape), np.broadcast_to([self.vx.n, self.vy.n], v.shape).astype(int)
-        cell = np.stack([np.clip(np.floor((v[..., i] - a.lo) / a.step + 0.5), 0, a.n - 1)
-                         for i, a in enumerate((self.vx, self.vy))], axis=-1).astype(int)
+        cell = np.stack([a.nearest(v[..., i]) for i, a in enumerate((self.vx, self.vy))], axis=-1)
         u = np.stack([a.lo + a.step * cell[..., i] for i, a in enumerate((self.vx, self.vy))], axis=-1)
         return u, cell
 

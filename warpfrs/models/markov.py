@@ -92,9 +92,7 @@ def initial_inputs(inputs: Inputs, accels) -> np.ndarray:
     """Flat indices (B,) of the input cells nearest to measured accelerations (B, 2) (m/s^2),
     clamped to the input grid."""
     accels = np.asarray(accels, dtype=np.float64).reshape(-1, 2)
-    index = [np.clip(np.floor((accels[:, i] - axis.lo) / axis.step + 0.5), 0, axis.n - 1).astype(int)
-             for i, axis in enumerate((inputs.ax, inputs.ay))]
-    return index[0] * inputs.ay.n + index[1]
+    return inputs.ax.nearest(accels[:, 0]) * inputs.ay.n + inputs.ay.nearest(accels[:, 1])
 
 
 def mixing_tables(engine, prio: np.ndarray, gamma: float) -> tuple:
