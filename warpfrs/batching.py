@@ -67,8 +67,7 @@ class Plans:
     def _add(self, first: np.ndarray, keys: list) -> None:
         e = self.engine
         g = e.grid
-        frame = first[:, 8:]  # the frame's velocity cells: (nvx, nvy) is the road frame, no drift
-        drift = np.where(frame < [g.vx.n, g.vy.n], [g.vx.lo, g.vy.lo] + frame * np.array([g.vx.step, g.vy.step]), 0.0)
+        drift = g.frame_velocity(first[:, 8:])  # the last two entries: the frame's velocity cells
         steps = support.sheared(g, e.inputs, e.dt, (first[:, :4], first[:, 4:8]), self.stuck_cells, drift)
         new = [np.stack([step[i] for step in steps], axis=1).astype(np.int32) for i in range(4)]
         new.append(np.stack([step[4] for step in steps[:-1]], axis=1))

@@ -154,8 +154,14 @@ class Grid:
         if self.frame == "road":
             return np.zeros(v.shape), np.broadcast_to([self.vx.n, self.vy.n], v.shape).astype(int)
         cell = np.stack([a.nearest(v[..., i]) for i, a in enumerate((self.vx, self.vy))], axis=-1)
-        u = np.stack([a.lo + a.step * cell[..., i] for i, a in enumerate((self.vx, self.vy))], axis=-1)
-        return u, cell
+        return self.frame_velocity(cell), cell
+
+    def frame_velocity(self, cell) -> np.ndarray:
+        """The velocity (..., 2) m/s of the frames of `drift`'s velocity cells `cell` (..., 2): the
+        cell centre, 0 for the road frame's (nvx, nvy)."""
+        cell = np.asarray(cell)
+        return np.stack([np.where(cell[..., i] < a.n, a.lo + a.step * cell[..., i], 0.0)
+                         for i, a in enumerate((self.vx, self.vy))], axis=-1)
 
     @property
     def axes(self) -> tuple:
