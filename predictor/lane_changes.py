@@ -22,8 +22,7 @@ import numpy as np
 import torch
 
 from predictor.constants import FUTURE_EVERY, HISTORY, HORIZON, LEFT, MANEUVERS, RIGHT
-from predictor.data.features import build_features
-from predictor.data.samples import Scene, candidates, frames_per_step, vehicle_split
+from predictor.data.samples import Scene, candidates, features_at, frames_per_step, vehicle_split
 from predictor.models.inputs import Batch
 
 THRESHOLD = 0.5  # P(direction | X) from which a lane change counts as predicted
@@ -74,14 +73,7 @@ def lane_changes(scene: Scene):
 def inputs_at(scene: Scene, k: int, index: np.ndarray) -> dict:
     """Predictor inputs (arrays named as in samples.npz, no targets) of track k at the indices `index`,
     each with its full 2-s history, built as the training samples are."""
-    d = frames_per_step(scene.recording)
-    track = scene.tracks[k]
-    rows = []
-    for i in index:
-        past = np.arange(i - (HISTORY - 1) * d, i + 1, d)
-        others = scene.others_at(track.frame[i], k, track.position[i, 0])
-        rows.append(build_features(track.position[past], track.velocity[past], track.acceleration[past],
-                                   scene.positions(others, track.frame[past]), scene.bounds))
+    rows = [features_at(scene, k, i) for i in index]
     return {name: np.stack([r[name] for r in rows]) for name in rows[0]}
 
 

@@ -30,8 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from predictor.constants import FUTURE_EVERY, HISTORY
-from predictor.data.features import build_features
-from predictor.data.samples import Scene, frames_per_step
+from predictor.data.samples import Scene, features_at, frames_per_step
 from scenarios import execution
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
@@ -176,14 +175,7 @@ def predictor_inputs(scene: Scene, rows: np.ndarray) -> dict:
     """Stacked predictor inputs of the neighbour-times ``rows`` (N, 3), each built with the arguments
     ``samples.sample_arrays`` gives ``build_features`` for a training sample (which also needs its
     future)."""
-    d = frames_per_step(scene.recording)
-    built = []
-    for _, k, i in rows:
-        track = scene.tracks[k]
-        past = np.arange(i - (HISTORY - 1) * d, i + 1, d)
-        others = scene.others_at(track.frame[i], k, track.position[i, 0])
-        built.append(build_features(track.position[past], track.velocity[past], track.acceleration[past],
-                                    scene.positions(others, track.frame[past]), scene.bounds))
+    built = [features_at(scene, k, i) for _, k, i in rows]
     return {name: np.stack([b[name] for b in built]) for name in built[0]}
 
 

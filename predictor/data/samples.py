@@ -149,6 +149,17 @@ def balanced(labels: np.ndarray, rng) -> np.ndarray:
     return np.sort(np.concatenate([rng.choice(p, n, replace=False) for p in pools]))
 
 
+def features_at(scene: Scene, k: int, i: int) -> dict:
+    """The predictor inputs of track k of `scene` at its index i (`build_features` of its 2-s
+    history and its neighbours at t): what a training sample holds besides its future, and what
+    the risk loop on a recording and the lane-change detection feed the predictor."""
+    track, d = scene.tracks[k], frames_per_step(scene.recording)
+    past = np.arange(i - (HISTORY - 1) * d, i + 1, d)
+    others = scene.others_at(track.frame[i], k, track.position[i, 0])
+    return build_features(track.position[past], track.velocity[past], track.acceleration[past],
+                          scene.positions(others, track.frame[past]), scene.bounds)
+
+
 def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True) -> dict:
     """Features, futures and identifiers of the samples ``cand`` (rows of ``candidates``)."""
     from tqdm import tqdm
@@ -163,15 +174,9 @@ def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True) 
     for j, (s, k, i, _) in enumerate(rows):
         scene = scenes[s]
         track = scene.tracks[k]
-        d = frames_per_step(scene.recording)
-        past = np.arange(i - (HISTORY - 1) * d, i + 1, d)
-        future = i + FUTURE_EVERY * d * np.arange(1, HORIZON + 1)
+        future = i + FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, HORIZON + 1)
         here = track.position[i]
-        others = scene.others_at(track.frame[i], k, here[0])
-        features = build_features(track.position[past], track.velocity[past],
-                                  track.acceleration[past],
-                                  scene.positions(others, track.frame[past]), scene.bounds)
-        for name, value in features.items():
+        for name, value in features_at(scene, k, i).items():
             if name not in out:
                 out[name] = np.zeros((n,) + np.shape(value), np.asarray(value).dtype)
             out[name][j] = value
