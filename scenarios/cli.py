@@ -443,14 +443,13 @@ def _calibrate(args) -> int:
         models = _models(args, grid, options)
         units = calibration.units(folders, models, samples, ghosts, args.seed, args.lane_change_share, approaches,
                                   args.collision)
-    config = {"command": "calibrate", "folders": folders, "samples": samples, "ghosts": ghosts, "seed": args.seed,
-              "lane_change_share": args.lane_change_share, "approaches": approaches, "collision": args.collision,
-              "grid": grid.as_dict(), "predictor": models.predictor, "chunk": calibration.CHUNK}
+    settings = calibration.settings(samples, ghosts, args.seed, args.lane_change_share, args.collision, grid,
+                                    models.device)
+    config = {"command": "calibrate", "folders": folders, **{k: v for k, v in settings.items() if k != "device"},
+              "approaches": approaches, "predictor": models.predictor, "chunk": calibration.CHUNK}
     start = time.perf_counter()
     report = execution.run(units, config, options, "vehicle-time chunks")
     if report.results:
-        settings = calibration.settings(samples, ghosts, args.seed, args.lane_change_share, args.collision, grid,
-                                        models.device)
         result = calibration.summarize(list(report.results.values()), settings, approaches, draws,
                                        time.perf_counter() - start)
         counts = result["counts"]
