@@ -173,16 +173,19 @@ def _check_outputs(args) -> None:
 def _loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False):
     """The risk loop of a command: device, engine and predictor picked once; markov_inits: the
     Markov baselines' starts ("zero", "measured")."""
-    from predictor.api import DEFAULT_A, DEFAULT_LC, Predictor
-    from scenarios.approaches import MARKOV_STARTS
-    from scenarios.risk_loop import RiskLoop, make_engine
-    from warpfrs.device import resolve_device
+    from scenarios import execution
+    from scenarios.risk_loop import RiskLoop
 
-    device = resolve_device(args.device)
-    predictor = Predictor.load(args.lc_lstm or DEFAULT_LC, args.a_lstm or DEFAULT_A)
-    approaches = ["predicted"] + [name for name, start in MARKOV_STARTS.items() if start in markov_inits]
-    return RiskLoop(make_engine(device, grid), predictor, approaches, collision=args.collision, keep_frs=keep_frs,
-                    stop_above=stop_above, progress=progress)
+    models = _models(args, grid, execution.Options())
+    return RiskLoop(models.engine(), models.load_predictor(), ["predicted", *_markov_names(markov_inits)],
+                    collision=args.collision, keep_frs=keep_frs, stop_above=stop_above, progress=progress)
+
+
+def _markov_names(markov_inits) -> tuple:
+    """The Markov approaches ("markov", "markov_measured") of the starts ``markov_inits``."""
+    from scenarios.approaches import MARKOV_STARTS
+
+    return tuple(name for name, start in MARKOV_STARTS.items() if start in markov_inits)
 
 
 def _single_event(args, event, grid=None) -> int:
@@ -285,7 +288,6 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
     import time
 
     from scenarios import execution, sweep
-    from scenarios.approaches import MARKOV_STARTS
     from warpfrs.errors import InputError
 
     for event in events:
@@ -301,7 +303,7 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid=None, paper_le
         pairs, twin_pairs = runs[:len(events)], runs[len(events):]
     else:
         models = _models(args, grid, options)
-        markov = tuple(name for name, init in MARKOV_STARTS.items() if init in inits)
+        markov = _markov_names(inits)
         stop_above = not twins
         config = {"command": "sweep", "title": title, "approaches": markov, "collision": args.collision,
                   "stop_above": stop_above, "grid": models.grid.as_dict(), "predictor": models.predictor}
