@@ -41,6 +41,14 @@ class Packed:
                 views[name] = wp.array(ptr=buffer.ptr + layout[name], shape=shape, dtype=dtype, device=device)
 
 
+def initial_boxes(index: np.ndarray, weight: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """The key of each vehicle's plan (`Plans.get`), (count, 10): the lower and upper corners of
+    its initial cells `index` (count, cells, 4) that carry weight, and its frame's velocity cells."""
+    live = weight[..., None] > 0
+    return np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
+                           np.where(live, index, -1).max(axis=1), frame], axis=1)
+
+
 class Plans:
     """The sheared regions (`support.sheared`) of steps 0..K per initial box, computed once per
     box and kept in row tables, so that a call gathers its vehicles' plans with one index each."""

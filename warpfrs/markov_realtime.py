@@ -30,7 +30,7 @@ kernels index the store in 32 bits, which caps a call at about 140 vehicles of t
 """
 import numpy as np
 
-from warpfrs.batching import Packed, Plans, check_call, velocity_sources
+from warpfrs.batching import Packed, Plans, check_call, initial_boxes, velocity_sources
 from warpfrs.collision import Vehicle, check_mode, half_extents
 from warpfrs.engine import Engine, check_memory
 from warpfrs.errors import BatchTooLarge, finite
@@ -127,8 +127,7 @@ class RealtimeMarkov:
         index, weight = point_cells(e.grid, e.mapping, states)                 # (count, 16, 4), (count, 16)
         live = weight > 0
         drift, frame = e.grid.drift(states[:, 2:])                            # (count, 2) m/s, cells
-        first = np.concatenate([np.where(live[..., None], index, np.iinfo(int).max).min(axis=1),
-                                np.where(live[..., None], index, -1).max(axis=1), frame], axis=1)   # (count, 10)
+        first = initial_boxes(index, weight, frame)                            # (count, 10)
         host = self._in.host
         if first.tobytes() != self._staged:  # else the packed inputs hold this call's regions already
             self._stage_regions(*self._plans.get(first)[:4])

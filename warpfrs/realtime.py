@@ -27,7 +27,7 @@ import numpy as np
 
 from warpfrs.batching import Packed as _Packed
 from warpfrs.batching import Plans as _Plans
-from warpfrs.batching import check_call, velocity_sources
+from warpfrs.batching import check_call, initial_boxes, velocity_sources
 from warpfrs.collision import Vehicle, check_mode, half_extents
 from warpfrs.engine import BUCKETS, Engine, check_memory
 from warpfrs.errors import BatchTooLarge, InputError, finite
@@ -189,9 +189,7 @@ class RealtimeFRS:
         host["drift"][:count], host["frame"][:count] = drift, frame
         if count < B:  # unused slots: no initial cells, nothing to place
             host["cell_index"][cells:] = -1
-        live = weight[..., None] > 0
-        first = np.concatenate([np.where(live, index, np.iinfo(int).max).min(axis=1),
-                                np.where(live, index, -1).max(axis=1), frame], axis=1)   # (count, 10)
+        first = initial_boxes(index, weight, frame)                            # (count, 10)
         if first.tobytes() != self._staged[0]:  # else the packed inputs hold this call's regions already
             plan = self._plans.get(first)
             self._staged = (first.tobytes(), plan, self._stage_regions(*plan))
