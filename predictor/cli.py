@@ -36,15 +36,15 @@ def _training_sets(args, cfg):
     import numpy as np
 
     from predictor.models.inputs import Batch, vehicle_groups
-    from predictor.train import join, split_by_vehicle
+    from predictor.train import split_by_vehicle
 
     if not (args.data or args.highd):
         raise InputError("no training data: give --data FILE... and/or --highd DIR...")
     train = _arrays(args.data, args.highd, args.split, args.balance, args.seed)
-    data = join([Batch.from_arrays(a, source=src) for a, src in train])
+    data = Batch.cat([Batch.from_arrays(a, source=src) for a, src in train])
     if args.val or args.val_highd:
         val = _arrays(args.val, args.val_highd, args.val_split, args.balance, args.seed)
-        return data, join([Batch.from_arrays(a, source=src) for a, src in val])
+        return data, Batch.cat([Batch.from_arrays(a, source=src) for a, src in val])
     groups, offset = [], 0  # vehicle ids per source, disjoint across sources (recording ids may repeat)
     for arrays, src in train:
         g = vehicle_groups(arrays, src)

@@ -19,7 +19,7 @@ import copy
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -81,13 +81,6 @@ def split_by_vehicle(groups: np.ndarray, fraction: float, seed: int) -> tuple[np
     held = rng.choice(vehicles, size=max(1, round(fraction * len(vehicles))), replace=False)
     in_val = np.isin(groups, held)
     return np.flatnonzero(~in_val), np.flatnonzero(in_val)
-
-
-def join(batches: list[Batch]) -> Batch:
-    """One batch of the samples of `batches` (with targets), in order."""
-    if len(batches) == 1:
-        return batches[0]
-    return Batch(**{f.name: torch.cat([getattr(b, f.name) for b in batches]) for f in fields(Batch)})
 
 
 @torch.no_grad()

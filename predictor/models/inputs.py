@@ -82,6 +82,14 @@ class Batch:
                                 for f in fields(self)})
 
     @classmethod
+    def cat(cls, batches: list[Batch]) -> Batch:
+        """One batch of the samples of `batches`, in order (fields absent from all stay None)."""
+        if len(batches) == 1:
+            return batches[0]
+        return cls(**{f.name: None if getattr(batches[0], f.name) is None
+                      else torch.cat([getattr(b, f.name) for b in batches]) for f in fields(cls)})
+
+    @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray], targets: bool = True,
                     source: str = "samples") -> Batch:
         """Build a batch from arrays named as in `ARRAYS`; a missing or misshapen array is an InputError.
