@@ -8,16 +8,12 @@ plan. The surrounding vehicle's inputs are built exactly as its training samples
 any 25 Hz frame of (t, t + 2 s]; the false-alarm share is the share of non-conflict pairs whose
 P_col exceeds 20%. Pairs whose speed at t is off the grid's velocity axes are skipped and counted.
 """
-import os
-import tempfile
-
 import numpy as np
 
 from predictor.constants import STEP
-from predictor.data.samples import candidates, frames_per_step, load_scenes, sample_arrays
+from predictor.data.samples import candidates, frames_per_step, sample_arrays
 from scenarios.risk_loop import DT, STEPS, THRESHOLD
 from warpfrs.collision import Vehicle, combine, half_extents
-from warpfrs.errors import InputError
 
 REACH_X = 30.0   # m, how far ahead or behind an ego may be
 HALF = half_extents(Vehicle(), Vehicle())  # m, how close the centres of two default boxes may come
@@ -87,43 +83,3 @@ def run_pairs(loop, scenes, pairs) -> dict:
         out["false_alarm_share"][name] = round(float(alarm[calm].mean()), 4) if calm.any() else None
         out["alarms_in_conflicts"][name] = int(alarm[is_conflict].sum())
     return out
-
-
-def run_traffic(args, loop) -> int:
-    """Handler of ``warpfrs traffic``: pairs of a recording folder (or a fresh simulation)."""
-    from scenarios.sweep import write_json
-
-    if args.every <= 0:
-        raise InputError(f"--every must be positive, got {args.every}")
-    if args.max_pairs < 1:
-        raise InputError(f"--max-pairs must be at least 1, got {args.max_pairs}")
-    if args.generate:
-        from predictor.data.simulation.generate import check_request
-
-        check_request(args.minutes, args.seed)
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = args.recording
-        if args.generate:
-            from predictor.data.simulation.generate import generate
-
-            folder = os.path.join(tmp, "recording")
-            generate(folder, 1, args.minutes, args.seed)
-        elif not os.path.isdir(folder):
-            raise InputError(f"--recording {folder}: no such folder")
-        scenes = load_scenes([folder])
-    pairs = pairs_of(scenes, args.every)
-    if not pairs:
-        raise InputError("no ego/neighbour pairs with 2 s of history and future in the recording")
-    rng = np.random.default_rng(args.seed)
-    if len(pairs) > args.max_pairs:
-        pairs = [pairs[i] for i in np.sort(rng.choice(len(pairs), args.max_pairs, replace=False))]
-    summary = run_pairs(loop, scenes, pairs)
-    print(f"{summary['pairs']} pairs ({summary['conflicts']} conflicts, {summary['skipped_off_grid']} skipped: "
-          f"speed off the grid)")
-    for name, share in summary["false_alarm_share"].items():
-        text = "n/a" if share is None else f"{100 * share:.1f}%"
-        print(f"  {name:<16} false alarms (P_col > 20%, no overlap within 2 s): {text}")
-    if args.json:
-        write_json(args.json, summary)
-        print(f"wrote {args.json}")
-    return 0

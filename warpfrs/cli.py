@@ -19,12 +19,14 @@ COMMANDS = {
     "propagate": ("warpfrs.cli", "one FRS from a JSON case file, written as NPZ"),
     "data": ("predictor.data.cli", "highD-format recordings and training samples"),
     "predictor": ("predictor.cli", "train and evaluate the acceleration predictor"),
-    "cutin": ("scenarios.cli", "the paper's cut-in crash event: P_col(t) of both approaches"),
-    "sweep": ("scenarios.cli", "the paper's 33 cut-in events: time to 20% and the mean lead"),
-    "rearend": ("scenarios.cli", "rear-end event: the leader brakes hard (--sweep: gaps x decelerations)"),
-    "traffic": ("scenarios.cli", "false alarms: the loop over every ego/neighbour pair of a recording"),
-    "calibrate": ("scenarios.cli", "is P_col a probability? ghost egos on recordings: Brier, ECE, reliability"),
-    "assess": ("scenarios.cli", "the risk loop on a recording: P_col of every neighbour of one recorded ego"),
+    "cutin": ("scenarios.commands.events", "the paper's cut-in crash event: P_col(t) of both approaches"),
+    "sweep": ("scenarios.commands.events", "the paper's 33 cut-in events: time to 20% and the mean lead"),
+    "rearend": ("scenarios.commands.events", "rear-end event: the leader brakes hard (--sweep: gaps x decelerations)"),
+    "traffic": ("scenarios.commands.traffic", "false alarms: the loop over every ego/neighbour pair of a recording"),
+    "calibrate": ("scenarios.commands.calibrate",
+                  "is P_col a probability? ghost egos on recordings: Brier, ECE, reliability"),
+    "assess": ("scenarios.commands.assess",
+               "the risk loop on a recording: P_col of every neighbour of one recorded ego"),
 }
 DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
 

@@ -1,0 +1,92 @@
+"""What the scenario commands share: the risk options, the output flags, the model recipes of a run."""
+import os
+
+from scenarios import execution
+from scenarios.approaches import MARKOV_STARTS
+from scenarios.risk_loop import RiskLoop
+from warpfrs.cli import add_collision, add_device
+from warpfrs.device import resolve_device
+from warpfrs.errors import InputError
+from warpfrs.outputs import check_output
+
+OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", "write the figure to OUT.png"),
+           "rerun": (".rrd", "write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")}
+
+
+def add_common_args(p, outputs=tuple(OUTPUTS)) -> None:
+    """--device, --collision, the output flags `outputs` (keys of OUTPUTS), the predictor's checkpoints."""
+    add_device(p)
+    add_collision(p)
+    for flag in outputs:
+        p.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
+    p.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
+    p.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
+
+
+def add_recording_grid(p) -> None:
+    """--grid of a command on recordings: auto picks by the recorded speeds."""
+    p.add_argument("--grid", default="auto",
+                   help="auto | moving | moving-wide | paper | wide | FILE.json (default auto: moving, or "
+                        "moving-wide when the speeds leave its 20..40 m/s)")
+
+
+def add_approaches(p) -> None:
+    """--approaches of a command on recordings."""
+    p.add_argument("--approaches", default="predicted,markov",
+                   help="comma-separated: predicted, markov, markov_measured (default predicted,markov)")
+
+
+def check_outputs(args) -> None:
+    """Every output is checked before the work starts (`warpfrs.outputs.check_output`)."""
+    for flag, (suffix, _) in OUTPUTS.items():
+        if getattr(args, flag, None) is not None:
+            check_output(getattr(args, flag), f"--{flag}", suffix)
+
+
+def models(args, grid, options: execution.Options) -> execution.Models:
+    """The recipes of the engine on ``grid`` and the predictor (``scenarios.execution.Models``) of a
+    command run in units. The device is checked, and auto announced, here; on a cluster each worker
+    resolves it (``execution.process_device``), and the parallel workers get it as asked."""
+    from predictor.api import DEFAULT_A, DEFAULT_LC
+
+    checkpoints = []
+    for flag, path in (("--lc-lstm", args.lc_lstm or DEFAULT_LC), ("--a-lstm", args.a_lstm or DEFAULT_A)):
+        if not os.path.isfile(path):
+            raise InputError(f"{flag} {path}: no such file")
+        checkpoints.append(os.path.abspath(path))
+    device = args.device if options.cluster is not None else resolve_device(args.device)
+    return execution.Models(args.device if options.parallel else device,
+                            execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints)), grid)
+
+
+def loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False) -> RiskLoop:
+    """The risk loop of a command: device, engine and predictor picked once; markov_inits: the
+    Markov baselines' starts ("zero", "measured")."""
+    recipes = models(args, grid, execution.Options())
+    return RiskLoop(recipes.engine(), recipes.load_predictor(), ["predicted", *markov_names(markov_inits)],
+                    collision=args.collision, keep_frs=keep_frs, stop_above=stop_above, progress=progress)
+
+
+def markov_names(markov_inits) -> tuple:
+    """The Markov approaches ("markov", "markov_measured") of the starts ``markov_inits``."""
+    return tuple(name for name, start in MARKOV_STARTS.items() if start in markov_inits)
+
+
+def write_rerun(path: str, runs, grid) -> None:
+    """The Rerun recording of the (event, LoopResult) pairs ``runs`` on ``grid``."""
+    from scenarios.rerun_log import write_recording
+
+    write_recording(path, runs, grid)
+
+
+def finish(report: execution.Report, command: str, out, writes) -> int:
+    """The exit status of a run over units: its failures' (then nothing is written), else 0 after
+    writing each (path, write) of `writes` whose path was given."""
+    status = report.finish(command, out)
+    if status:
+        return status
+    for path, write in writes:
+        if path:
+            write(path)
+            print(f"wrote {path}")
+    return 0
