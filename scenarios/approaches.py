@@ -58,13 +58,15 @@ class Approaches:
             device's memory refuse it (`fitted`).
         steps: K, FRS steps per assessment.
         ego: the ego's box (default 4 m x 2 m).
+        modes: mixture components per step of the predicted approach's models (3 maneuvers; S x 3
+            with confidence awareness, `predictor.confidence`).
     """
 
     def __init__(self, engine, names=("predicted", "markov"), collision: str = "product", batch: int = 64,
-                 steps: int = 5, ego: Vehicle = None):
+                 steps: int = 5, ego: Vehicle = None, modes: int = 3):
         self.engine, self.names, self.steps, self.ego = engine, tuple(names), steps, ego or Vehicle()
         self.collision = check_mode(collision)
-        self.realtime = (fitted(lambda b: RealtimeFRS(engine, steps, modes=3, batch=b, collision=collision,
+        self.realtime = (fitted(lambda b: RealtimeFRS(engine, steps, modes=modes, batch=b, collision=collision,
                                                       ego=self.ego), batch)
                          if "predicted" in self.names else None)
         self.markov = (fitted(lambda b: RealtimeMarkov(engine, steps, batch=b, collision=collision, ego=self.ego),

@@ -12,7 +12,9 @@ FRS must predict without interaction:
 3. Outcome: 1 when the vehicle's recorded centre at t + 0.4 .. t + 2.0 s lies within
    |dx| < (L_s + L_e) / 2 and |dy| < (W_s + W_e) / 2 of the ghost's centre at one of those
    steps, L_s, W_s the vehicle's own box: exactly the event P_col estimates.
-4. Forecast: each approach's P_col for the ghost (`scenarios.approaches`), scored with
+4. Forecast: each approach's P_col for the ghost (`scenarios.approaches`; with `confidence`, the
+   predicted approach's mixture weighted by the vehicle's belief from its recorded 2 s before t,
+   `scenarios.beliefs`), scored with
    `scenarios.scores` (Brier, log loss, AUROC, ECE, reliability, alarm rates, bootstrap by vehicle,
    split by lane (same / adjacent) and maneuver (keep / lane change)).
 
@@ -30,7 +32,7 @@ import numpy as np
 
 from predictor.constants import DT, FUTURE_EVERY, HORIZON, KEEP, MANEUVERS
 from predictor.data.samples import candidates, frames_per_step, sample_arrays
-from scenarios import execution, scores
+from scenarios import beliefs, execution, scores
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
 from warpfrs.collision import Vehicle, combine, half_extents
@@ -110,18 +112,33 @@ def draw(scenes, samples: int, ghosts: int, seed: int, lane_change_share: float,
     return rows, draw_ghosts(scenes, rows, ghosts, rng)
 
 
-def make_runner(engine, approaches: tuple, collision: str) -> Approaches:
-    """The approaches of a calibration: the ghost's box, a batch of CHUNK vehicles (product) or BATCH FRS."""
-    return Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST)
+def make_runner(engine, approaches: tuple, collision: str, confidence=None) -> Approaches:
+    """The approaches of a calibration: the ghost's box, a batch of CHUNK vehicles (product) or BATCH
+    FRS, mixtures of S x 3 components with `confidence` (a `predictor.confidence.Settings`)."""
+    return Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST,
+                      modes=3 * (confidence.size if confidence else 1))
 
 
-def score_chunk(scenes, predictor, runner: Approaches, rows: np.ndarray, drawn: Ghosts) -> dict:
+def predict(scenes, predictor, rows: np.ndarray, confidence=None):
+    """The predictions of the vehicle-times `rows`; with `confidence` each weighted by its own belief,
+    warmed up on the vehicle's recorded 2 s before t (`scenarios.beliefs`)."""
+    prediction = predictor.predict(sample_arrays(scenes, rows, progress=False))
+    if confidence is None:
+        return prediction
+    from predictor.confidence import Tracker
+
+    tracker, keys, vehicles = Tracker(confidence), range(len(rows)), rows[:, :3].tolist()
+    beliefs.warm_up(tracker, scenes, predictor, keys, vehicles)
+    return beliefs.confident(tracker, scenes, keys, vehicles, prediction)[0]
+
+
+def score_chunk(scenes, predictor, runner: Approaches, rows: np.ndarray, drawn: Ghosts, confidence=None) -> dict:
     """Forecasts of the ghosts `drawn` of the vehicle-times `rows` (at most CHUNK) by every approach of
     `runner`, with what the scores need of them: the JSON-ready result of a calibration unit."""
     before = dict(runner.seconds)
     prediction = None
     if "predicted" in runner.names:
-        prediction = predictor.predict(sample_arrays(scenes, rows, progress=False))
+        prediction = predict(scenes, predictor, rows, confidence)
     tracks = [scenes[s].tracks[k] for s, k, _, _ in rows]
     states = [[0.0, 0.0, *t.velocity[i]] for t, (_, _, i, _) in zip(tracks, rows)]
     accels = [t.acceleration[i] for t, (_, _, i, _) in zip(tracks, rows)]
@@ -134,22 +151,24 @@ def score_chunk(scenes, predictor, runner: Approaches, rows: np.ndarray, drawn: 
             "seconds": {name: runner.seconds[name] - before[name] for name in runner.names}}
 
 
-def chunk_unit(models, folders: tuple, approaches: tuple, collision: str, rows: np.ndarray, drawn: Ghosts) -> dict:
+def chunk_unit(models, folders: tuple, approaches: tuple, collision: str, rows: np.ndarray, drawn: Ghosts,
+               confidence=None) -> dict:
     """A calibration unit (`scenarios.execution`): `score_chunk` with this process's recordings of
     `folders`, predictor and engine of `models` (an `execution.Models`), built once per process."""
     scenes = execution.scenes(folders)
     predictor = models.load_predictor() if "predicted" in approaches else None
-    runner = execution.memo(make_runner, models.engine(), approaches, collision)
-    return score_chunk(scenes, predictor, runner, rows, drawn)
+    runner = execution.memo(make_runner, models.engine(), approaches, collision, confidence)
+    return score_chunk(scenes, predictor, runner, rows, drawn, confidence)
 
 
 def units(folders, models, samples: int, ghosts: int, seed: int = 0, lane_change_share: float = 0.4,
-          approaches=("predicted", "markov"), collision: str = "product") -> list:
+          approaches=("predicted", "markov"), collision: str = "product", confidence=None) -> list:
     """The units of a calibration of the recordings in `folders` (absolute paths, as every worker
     reads them) on `models.grid`: the draws, once, here; a `chunk_unit` per CHUNK vehicle-times."""
     rows, drawn = draw(execution.scenes(folders), samples, ghosts, seed, lane_change_share, models.grid)
     return [execution.Unit(f"vehicle-times-{c:05d}", chunk_unit, (models, tuple(folders), tuple(approaches),
-                                                                  collision, rows[c:c + CHUNK], drawn[c:c + CHUNK]))
+                                                                  collision, rows[c:c + CHUNK], drawn[c:c + CHUNK],
+                                                                  confidence))
             for c in range(0, len(rows), CHUNK)]
 
 
@@ -180,23 +199,26 @@ def summarize(parts: list, config: dict, approaches, draws: int, seconds: float)
     return out
 
 
-def settings(samples: int, ghosts: int, seed: int, lane_change_share: float, collision: str, grid, device: str) -> dict:
-    """The `config` of a calibration record."""
+def settings(samples: int, ghosts: int, seed: int, lane_change_share: float, collision: str, grid, device: str,
+             confidence=None) -> dict:
+    """The `config` of a calibration record (`confidence`: its settings, None when off)."""
     return {"samples": samples, "ghosts": ghosts, "seed": seed, "lane_change_share": lane_change_share,
-            "collision": collision, "grid": grid.as_dict(), "device": device, "dx0": DX0, "dv": DV}
+            "collision": collision, "grid": grid.as_dict(), "device": device, "dx0": DX0, "dv": DV,
+            "confidence": None if confidence is None else confidence.as_dict()}
 
 
 def calibrate(scenes, predictor, engine, samples: int, ghosts: int, seed: int = 0, lane_change_share: float = 0.4,
               approaches=("predicted", "markov"), collision: str = "product", draws: int = 1000,
-              progress: bool = True) -> dict:
+              progress: bool = True, confidence=None) -> dict:
     """The calibration of each approach on `scenes` (module docstring) in this process, with these
-    objects; a JSON-ready dict (`units` splits the same work for `scenarios.execution`)."""
+    objects; a JSON-ready dict (`units` splits the same work for `scenarios.execution`). `confidence`:
+    a `predictor.confidence.Settings` to weight the predicted approach's mixtures by each vehicle's belief."""
     from tqdm import tqdm
 
     rows, drawn = draw(scenes, samples, ghosts, seed, lane_change_share, engine.grid)
-    runner = make_runner(engine, approaches, collision)
+    runner = make_runner(engine, approaches, collision, confidence)
     start = time.perf_counter()
-    parts = [score_chunk(scenes, predictor, runner, rows[c:c + CHUNK], drawn[c:c + CHUNK])
+    parts = [score_chunk(scenes, predictor, runner, rows[c:c + CHUNK], drawn[c:c + CHUNK], confidence)
              for c in tqdm(range(0, len(rows), CHUNK), desc="vehicle-time chunks", unit="chunk", disable=not progress)]
-    config = settings(samples, ghosts, seed, lane_change_share, collision, engine.grid, engine.device)
+    config = settings(samples, ghosts, seed, lane_change_share, collision, engine.grid, engine.device, confidence)
     return summarize(parts, config, approaches, draws, time.perf_counter() - start)

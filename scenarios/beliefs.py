@@ -1,0 +1,54 @@
+"""Confidence-aware predictions on recordings: each vehicle's belief (`predictor.confidence`) from
+its recorded motion.
+
+A vehicle first assessed at t has no belief yet; `warm_up` gives it one from the recording, as a
+tracker would have built it while the vehicle was in view: the predictions made for it at
+t - 2.0, t - 1.6, .. t - 0.4 s (those with 2 s of recorded history), each observed and remembered
+in time order. `confident` then feeds the vehicle-times at t (observe, remember) and returns the
+belief-weighted mixtures. The calibration warms every vehicle-time up on its own tracker key (a
+fresh belief each); the assessment loop keeps one tracker over its times.
+"""
+import numpy as np
+
+from predictor.constants import FUTURE_EVERY, HISTORY, HORIZON
+from predictor.data.samples import features_at, frames_per_step
+
+
+def inputs_at(scenes, vehicles) -> dict:
+    """Stacked predictor inputs of the vehicle-times `vehicles` ((scene, track, index) each)."""
+    built = [features_at(scenes[s], k, i) for s, k, i in vehicles]
+    return {name: np.stack([b[name] for b in built]) for name in built[0]}
+
+
+def past_times(scene, index: int) -> list:
+    """Track indices of the predictions 0.4 .. 2.0 s before `index` with 2 s of history, oldest first."""
+    d = frames_per_step(scene.recording)
+    back, step = (HISTORY - 1) * d, FUTURE_EVERY * d
+    return [index - j * step for j in range(HORIZON, 0, -1) if index - j * step >= back]
+
+
+def state(scene, k: int, i: int) -> tuple:
+    """(time s, position (2,) m, velocity (2,) m/s) of track k at its index i."""
+    track = scene.tracks[k]
+    return track.frame[i] / scene.recording.frame_rate, track.position[i], track.velocity[i]
+
+
+def warm_up(tracker, scenes, predictor, keys, vehicles) -> None:
+    """Feed `tracker` the recorded past of the vehicle-times `vehicles` ((scene, track, index)) under
+    `keys`: the predictions for each at t - 2.0 .. t - 0.4, observed and remembered in time order."""
+    jobs = [(key, (s, k, j)) for key, (s, k, i) in zip(keys, vehicles) for j in past_times(scenes[s], i)]
+    if not jobs:
+        return
+    prediction = predictor.predict(inputs_at(scenes, [v for _, v in jobs]))
+    for n, (key, (s, k, j)) in enumerate(jobs):
+        t, position, velocity = state(scenes[s], k, j)
+        tracker.observe(key, t, position)
+        tracker.remember(key, t, position, velocity, prediction.weights[n], prediction.mean[n], prediction.std[n],
+                         prediction.rho[n])
+
+
+def confident(tracker, scenes, keys, vehicles, prediction):
+    """The belief-weighted `prediction` (rows: the vehicle-times `vehicles`, fed to `tracker` now
+    under `keys`) -> (`Prediction` with S x M components per step, beliefs (B, S))."""
+    times, positions, velocities = zip(*(state(scenes[s], k, i) for s, k, i in vehicles))
+    return tracker.step(keys, times, np.array(positions), np.array(velocities), prediction)
