@@ -32,6 +32,7 @@ import numpy as np
 
 from predictor.api import DEFAULT_A, DEFAULT_LC
 from scenarios import assess, calibration, execution
+from scenarios.risk_loop import Models
 from warpfrs import Grid
 
 GHOSTS = 20
@@ -93,8 +94,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=2, help="timed passes per configuration, in turn (default 2)")
     ap.add_argument("--json", help="write the table to OUT.json")
     args = ap.parse_args()
-    models = execution.Models(args.device, execution.Recipe("predictor.api:Predictor.load",
-                                                            (str(DEFAULT_LC), str(DEFAULT_A))), Grid.moving())
+    models = Models(args.device, execution.Recipe("predictor.api:Predictor.load", (str(DEFAULT_LC), str(DEFAULT_A))),
+                    Grid.moving())
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.recording
         if folder is None:

@@ -337,7 +337,7 @@ def egos(scenes, specs, start: float = -np.inf, stop: float = np.inf) -> list:
 def evaluate(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str,
              keep_frs: bool = False, progress: bool = False) -> Assessment:
     """``assess`` of the ego ``ego`` (REC:ID) with this process's recordings of ``folders``, predictor
-    and engine of ``models`` (a ``scenarios.execution.Models``), each built once per process."""
+    and engine of ``models`` (a ``scenarios.risk_loop.Models``), each built once per process."""
     selection = select(execution.scenes(folders), ego, start, stop)
     predictor = models.load_predictor() if "predicted" in names else None
     return assess(selection, predictor, models.engine(), names, collision, keep_frs=keep_frs, progress=progress)

@@ -154,7 +154,7 @@ def score_chunk(scenes, predictor, runner: Approaches, rows: np.ndarray, drawn: 
 def chunk_unit(models, folders: tuple, approaches: tuple, collision: str, rows: np.ndarray, drawn: Ghosts,
                confidence=None) -> dict:
     """A calibration unit (`scenarios.execution`): `score_chunk` with this process's recordings of
-    `folders`, predictor and engine of `models` (an `execution.Models`), built once per process."""
+    `folders`, predictor and engine of `models` (a `risk_loop.Models`), built once per process."""
     scenes = execution.scenes(folders)
     predictor = models.load_predictor() if "predicted" in approaches else None
     runner = execution.memo(make_runner, models.engine(), approaches, collision, confidence)

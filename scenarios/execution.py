@@ -8,19 +8,15 @@ twins of `sweep`. `run` runs a command's units
 - on all local cores (`--workers N`: a local Dask cluster of N worker processes of one thread each),
 - or on a running Dask cluster (`--cluster tcp://host:8786`: `dask scheduler` and `dask worker`).
 
-Why Dask distributed: it runs plain functions on worker processes, locally or on many machines,
-reschedules the units of a worker that died and retries the ones that raised, and brings no
-protobuf dependency. Ray would do the same, but ray 2.60 requires protobuf >= 3.20.3 while
-commonroad-io (`warpfrs data import-commonroad`, the real-traffic import, in the same environment)
-pins protobuf 3.20.2: pip cannot install both. Dask is imported only when `--workers` or
-`--cluster` is given.
+Dask is imported only when `--workers` or `--cluster` is given (why Dask and not Ray: README,
+"Scale-out").
 
 **Once per worker, not once per unit.** A unit receives the recipes of the objects it needs
-(`Models`: the grid, the device as asked, the collision rule and a `Recipe` of the predictor, such
-as `Recipe("predictor.api:Predictor.load", (lc_path, a_path))`), never the objects, and gets them
-through `memo`: a per-process cache keyed by the factory and its arguments, so a worker builds its
-engine, predictor, approaches and recordings with its first unit and reuses them for the rest
-(and for later runs on a long-lived cluster). The Warp kernel cache lives on disk (Warp's
+(a `Recipe`, such as `Recipe("predictor.api:Predictor.load", (lc_path, a_path))`, or the risk
+loop's `scenarios.risk_loop.Models`), never the objects, and gets them through `memo`: a
+per-process cache keyed by the factory and its arguments, so a worker builds its engine,
+predictor, approaches and recordings with its first unit and reuses them for the rest (and for
+later runs on a long-lived cluster). The Warp kernel cache lives on disk (Warp's
 `~/.cache/warp/<version>/`, or `$WARP_CACHE_PATH/<version>/`): local workers share it; a cluster's
 workers find it where `WARP_CACHE_PATH` points (a shared folder, set in the workers' environment)
 or compile once per machine. Warp builds each module in a folder of its own process and renames
@@ -105,24 +101,6 @@ class Recipe:
         for part in name.split("."):
             target = getattr(target, part)
         return memo(target, *self.args)
-
-
-@dataclass(frozen=True)
-class Models:
-    """What the units of a run build once per process: the engine on the `Grid` `grid` on the device
-    `device` as asked (auto | cpu | cuda | cuda:N; `process_device`), and the predictor."""
-
-    device: str
-    predictor: Recipe
-    grid: object
-
-    def engine(self):
-        from scenarios import risk_loop
-
-        return memo(risk_loop.make_engine, process_device(self.device), self.grid)
-
-    def load_predictor(self):
-        return self.predictor.build()
 
 
 def worker_index():

@@ -17,6 +17,7 @@ import numpy as np
 
 from predictor.constants import DT, HISTORY, HORIZON, STEP
 from predictor.data.features import build_features
+from scenarios import execution
 from scenarios.approaches import Approaches
 from warpfrs import Constraints, Engine, Grid, Inputs
 from warpfrs.collision import Vehicle, combine
@@ -49,6 +50,23 @@ def make_engine(device: str, grid: Grid = None) -> Engine:
     """The engine of a whole run: the product's moving grid (unless given), the paper's inputs
     and constraints, the split mapping."""
     return Engine(grid or Grid.moving(), Inputs.paper(), Constraints(), DT, "split", device)
+
+
+@dataclass(frozen=True)
+class Models:
+    """What the units of a run build once per process (``scenarios.execution.memo``): the engine on
+    the `Grid` `grid` on the device `device` as asked (auto | cpu | cuda | cuda:N;
+    ``execution.process_device``), and the predictor of the `execution.Recipe` `predictor`."""
+
+    device: str
+    predictor: execution.Recipe
+    grid: Grid
+
+    def engine(self) -> Engine:
+        return execution.memo(make_engine, execution.process_device(self.device), self.grid)
+
+    def load_predictor(self):
+        return self.predictor.build()
 
 
 def features(event, times) -> dict:

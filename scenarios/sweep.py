@@ -125,7 +125,7 @@ def loop_result(record: dict) -> LoopResult:
 
 def unit(models, approaches: tuple, collision: str, stop_above: bool, events: tuple) -> dict:
     """A sweep unit: the ``run_record`` of each of ``events`` (a crash event and its twins) on this
-    process's risk loop (engine and predictor of ``models``, a ``scenarios.execution.Models``)."""
+    process's risk loop (engine and predictor of ``models``, a ``scenarios.risk_loop.Models``)."""
     loop = execution.memo(RiskLoop, models.engine(), models.load_predictor(), approaches, collision, False, stop_above)
     return {"runs": [run_record(loop.run(event)) for event in events]}
 

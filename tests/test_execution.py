@@ -13,7 +13,8 @@ from fake_predictor import RecordingPredictor
 from test_sweep_twins import tiny_sweep  # noqa: F401  (the fixture)
 
 from scenarios import calibration, execution
-from scenarios.execution import Models, Options, Recipe, Unit
+from scenarios.execution import Options, Recipe, Unit
+from scenarios.risk_loop import Models
 from warpfrs import Axis, Grid
 from warpfrs.cli import main
 from warpfrs.errors import InputError

@@ -3,7 +3,7 @@ import os
 
 from scenarios import execution
 from scenarios.approaches import MARKOV_STARTS
-from scenarios.risk_loop import RiskLoop
+from scenarios.risk_loop import Models, RiskLoop
 from warpfrs.cli import add_collision, add_device
 from warpfrs.device import resolve_device
 from warpfrs.errors import InputError
@@ -43,8 +43,8 @@ def check_outputs(args) -> None:
             check_output(getattr(args, flag), f"--{flag}", suffix)
 
 
-def models(args, grid, options: execution.Options) -> execution.Models:
-    """The recipes of the engine on ``grid`` and the predictor (``scenarios.execution.Models``) of a
+def models(args, grid, options: execution.Options) -> Models:
+    """The recipes of the engine on ``grid`` and the predictor (``scenarios.risk_loop.Models``) of a
     command run in units. The device is checked, and auto announced, here; on a cluster each worker
     resolves it (``execution.process_device``), and the parallel workers get it as asked."""
     from predictor.api import DEFAULT_A, DEFAULT_LC
@@ -55,8 +55,8 @@ def models(args, grid, options: execution.Options) -> execution.Models:
             raise InputError(f"{flag} {path}: no such file")
         checkpoints.append(os.path.abspath(path))
     device = args.device if options.cluster is not None else resolve_device(args.device)
-    return execution.Models(args.device if options.parallel else device,
-                            execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints)), grid)
+    return Models(args.device if options.parallel else device,
+                  execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints)), grid)
 
 
 def loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False) -> RiskLoop:
