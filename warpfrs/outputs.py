@@ -5,10 +5,12 @@ file or a regular file that is none of the inputs, in an existing folder, with t
 extension) and `atomic_write` (the bytes go to a hidden file beside the target, which replaces
 the target only once complete; on any failure, a signal included, nothing is left behind; an
 existing target keeps its permissions). Like `np.save` and git, a replaced file is never a
-partial one.
+partial one. A folder of several files (a set of recordings) is written the same way, whole or
+not at all (`atomic_folder`).
 """
 import contextlib
 import os
+import shutil
 import signal
 import stat
 import tempfile
@@ -59,6 +61,45 @@ def atomic_write(path: str, mode: str = "wb"):
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        raise
+    finally:
+        _restore(previous)
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str, carry=lambda name: False):
+    """A hidden temporary folder beside `path` to fill; on success it takes the place of `path`
+    (an existing folder's entries for which `carry(name)` holds are moved into it first, and its
+    permissions kept), on failure or SIGTERM it is removed and `path` is left as it was.
+
+    Yields the temporary folder's path. Two renames replace an existing folder: between them
+    (microseconds) `path` is absent, its old content in a hidden `.NAME.*.old` beside it."""
+    parent, name = os.path.split(os.path.abspath(path))
+    tmp = tempfile.mkdtemp(dir=parent, prefix=f".{name}.", suffix=".part")
+    previous = _terminate_as_interrupt()
+    try:
+        yield tmp
+        if not os.path.isdir(path):
+            os.chmod(tmp, 0o777 & ~_umask())
+            os.rename(tmp, path)
+            return
+        os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
+        old = tempfile.mkdtemp(dir=parent, prefix=f".{name}.", suffix=".old")
+        os.rename(path, old)
+        kept = [entry for entry in os.listdir(old) if carry(entry)]
+        try:
+            for entry in kept:
+                os.rename(os.path.join(old, entry), os.path.join(tmp, entry))
+            os.rename(tmp, path)
+        except BaseException:
+            for entry in kept:
+                with contextlib.suppress(FileNotFoundError):
+                    os.rename(os.path.join(tmp, entry), os.path.join(old, entry))
+            os.rename(old, path)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         _restore(previous)

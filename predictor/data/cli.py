@@ -54,7 +54,7 @@ def register(sub, command: str, help: str):
                    help="CommonRoad XML files; recording NN is the NN-th (DIR/sources.csv)")
     p.add_argument("-o", "--out", required=True, help="output folder for NN_tracks.csv, ...")
     p.add_argument("--frame-rate", type=float, default=10.0,
-                   help="output frame rate, Hz, a multiple of 5 (default 10, the NGSIM rate)")
+                   help="output frame rate, Hz, a multiple of 5 up to 100 (default 10, the NGSIM rate)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the recordings already in the output folder")
     p.set_defaults(func=_import_commonroad)
@@ -113,10 +113,10 @@ def _stats(args) -> int:
 
 
 def _import_commonroad(args) -> int:
-    """Handler of `warpfrs data import-commonroad`: one line on stderr per file left out."""
+    """Handler of `warpfrs data import-commonroad`: one line on stderr per file or track left out."""
     import sys
 
-    from predictor.data.commonroad import import_files
+    from predictor.data.commonroad.importer import import_files
 
     def report(path, reason):
         from tqdm import tqdm
@@ -126,8 +126,9 @@ def _import_commonroad(args) -> int:
     done = import_files(args.paths, args.out, args.frame_rate, args.overwrite, report)
     total = {k: sum(getattr(r, k) for _, _, r in done)
              for k in ("vehicles", "no_trajectory", "too_short", "off_road")}
+    implausible = sum(len(r.implausible) for _, _, r in done)
     print(f"wrote {len(done)} of {len(args.paths)} files as recordings ({total['vehicles']} "
           f"vehicles) to {args.out}; left out: {total['no_trajectory']} obstacles without a "
           f"trajectory, {total['too_short']} tracks too short, {total['off_road']} vehicles off "
-          f"the road")
+          f"the road, {implausible} implausible tracks")
     return 0

@@ -232,11 +232,14 @@ def _write_rows(path: str, columns, rows) -> None:
 def check_folder(folder: str, overwrite: bool = False, flag: str = "-o",
                  remedy: str = "--overwrite replaces them") -> list:
     """Check, before any work, that a new set of recordings may go into ``folder``: a new folder in
-    an existing one, an empty folder, or with ``overwrite`` any folder; InputError naming ``flag``
+    an existing one, an empty folder, or with ``overwrite`` any folder, never a symbolic link (the
+    recordings would land elsewhere than named); InputError naming ``flag``
     otherwise (``remedy`` says what to do), since a data set of two runs mixed is worse than none.
     Returns the recording files already there, recordingMeta files first (removing them in this
     order never leaves a listed but incomplete recording; ``remove_others``)."""
     parent = os.path.dirname(os.path.abspath(folder))
+    if os.path.islink(os.path.normpath(folder)):
+        raise InputError(f"{flag} {folder}: is a symbolic link; name the folder itself")
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise InputError(f"{flag} {folder}: exists and is not a folder")
     if not os.path.isdir(parent):
