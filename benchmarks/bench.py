@@ -30,10 +30,9 @@ from warpfrs.device import init_warp, resolve_device
 from warpfrs.engine import BUCKETS, Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
-from warpfrs.markov_realtime import RealtimeMarkov
 from warpfrs.models import MarkovModel, PredictedModel
 from warpfrs.outputs import atomic_write
-from warpfrs.realtime import RealtimeFRS, kernels
+from warpfrs.realtime import LaunchForm, RealtimeFRS, RealtimeMarkov, kernels
 
 INITIAL_STATE = (0.0, 0.0, 28.0, 0.1)  # m, m, m/s, m/s: a cell centre of the paper grid
 ROOT = Path(__file__).resolve().parents[1]  # the checkout, where `benchmarks` is importable
@@ -237,12 +236,12 @@ def run_bench(args) -> int:
     print(f"  paper-literal step {steps}: {literal[f'step{steps}_ms']:.3f} ms", flush=True)
     results["realtime"] = {}
     for kernel in kernels(device):
-        realtime = RealtimeFRS(engine, steps, kernel=kernel)
+        realtime = RealtimeFRS(engine, steps, form=LaunchForm.default(device, 1, kernel=kernel))
         realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
         results["realtime"][kernel] = {
             "frs_ms": statistics.median(timed(lambda: realtime(model, INITIAL_STATE, ego), max(repeat, 20), sync)),
             "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync)),
-            "scatter_moves": realtime.scatter_moves}
+            "scatter_moves": realtime.form.scatter_moves}
         print(f"  realtime, {kernel}: {results['realtime'][kernel]['frs_ms']:.3f} ms for {steps} steps + collision",
               flush=True)
     results["realtime"]["region_states"] = realtime.region_sizes()[0].tolist()
@@ -250,10 +249,11 @@ def run_bench(args) -> int:
     states = fleet_states(grid, args.vehicles)
     fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)
     call = lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)  # noqa: E731
-    results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.kernel, "scatter_moves": fleet.scatter_moves,
+    results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.form.kernel,
+                        "scatter_moves": fleet.form.scatter_moves,
                         "frs_ms": statistics.median(timed(call, max(repeat, 5), sync))}
     results["batch"]["replay_ms"] = statistics.median(timed(fleet.replay, max(repeat, 5), sync))
-    print(f"  {args.vehicles} vehicles batched ({fleet.kernel}): {results['batch']['frs_ms']:.3f} ms", flush=True)
+    print(f"  {args.vehicles} vehicles batched ({fleet.form.kernel}): {results['batch']['frs_ms']:.3f} ms", flush=True)
     markov = MarkovModel(accel=(0.0, 0.0))
 
     def markov_frs():

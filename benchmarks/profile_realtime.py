@@ -19,7 +19,7 @@ from warpfrs.constraints import Constraints
 from warpfrs.device import resolve_device
 from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
-from warpfrs.realtime import RealtimeFRS, kernels
+from warpfrs.realtime import LaunchForm, RealtimeFRS, kernels
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
 from benchmarks.bench import bench_model, ego_plan, fleet_states, timed  # noqa: E402
@@ -64,7 +64,7 @@ def replay_with(realtime: RealtimeFRS, instead, repeat: int) -> float:
     wp.launch = lambda *args, **kwargs: instead(launch, *args, **kwargs)
     try:
         with wp.ScopedCapture(device=dev) as capture:
-            realtime._launch()
+            realtime.launch()
     finally:
         wp.launch = launch
     return statistics.median(timed(lambda: wp.capture_launch(capture.graph), repeat,
@@ -98,7 +98,8 @@ def main() -> None:
     for count in args.vehicles:
         states = fleet_states(engine.grid, count)
         for kernel, run in [(k, r) for k in kernels(device) for r in (args.runs if k == "factored" else [None])]:
-            realtime = RealtimeFRS(engine, 5, batch=count, kernel=kernel, **({"run": run} if run else {}))
+            form = LaunchForm.default(device, count, kernel=kernel, run=run)
+            realtime = RealtimeFRS(engine, 5, batch=count, form=form)
             kernel = kernel if run is None else f"{kernel}/{run}"
             call = lambda: realtime.assess([model] * count, states, [ego] * count)  # noqa: E731
             call()  # stages, compiles, captures
@@ -107,7 +108,7 @@ def main() -> None:
             print(f"--- {kernel} kernel, {count} vehicle(s): 3 calls launched one by one (not graphed)")
             wp.timing_begin(cuda_filter=wp.TIMING_ALL)
             for _ in range(3):
-                realtime._launch()
+                realtime.launch()
             sync()
             wp.timing_print(wp.timing_end())
             if args.leave_out and kernel.startswith("factored") and device.startswith("cuda"):

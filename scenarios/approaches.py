@@ -13,14 +13,14 @@ position at t, so `states` are (0, 0, vx, vy) and `plans` are relative to that p
 moving grid the paths see them from the moving frame themselves).
 """
 import time
+from typing import Protocol
 
 import numpy as np
 
 from warpfrs import PredictedModel
 from warpfrs.collision import Vehicle, check_mode
 from warpfrs.errors import BatchTooLarge, InputError
-from warpfrs.markov_realtime import RealtimeMarkov
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import RealtimeFRS, RealtimeMarkov
 
 APPROACHES = ("predicted", "markov", "markov_measured")
 MARKOV_STARTS = {"markov": "zero", "markov_measured": "measured"}  # approach -> its initial input
@@ -33,6 +33,41 @@ def parse_approaches(text: str) -> tuple:
     if not names or unknown:
         raise InputError(f"approaches: expected a comma-separated list of {', '.join(APPROACHES)}, got {text!r}")
     return names
+
+
+class RealtimePath(Protocol):
+    """What the approaches need of a real-time path (`RealtimeFRS`, `RealtimeMarkov`)."""
+
+    batch: int
+
+    def assess(self, inputs, states, ego_positions, vehicles=None) -> np.ndarray: ...
+
+    def marginals(self) -> np.ndarray: ...
+
+
+def in_batches(realtime: RealtimePath, inputs, states, plans, vehicles, keep_frs: bool) -> tuple:
+    """`realtime.assess` over any number of vehicles, `batch` at a time; a call whose vehicles
+    occupy more cells than the kernels can index is split in halves until each part fits.
+    inputs, states, plans, vehicles: one entry per vehicle (what `assess` takes). Returns (P_k
+    (count, K), the marginals (count, K + 1, nx, ny) or None without `keep_frs`)."""
+    p_step, frs = [], []
+
+    def call(part: slice):
+        try:
+            p_step.append(realtime.assess(inputs[part], states[part], plans[part], vehicles[part]))
+        except BatchTooLarge:
+            if part.stop - part.start == 1:
+                raise
+            middle = (part.start + part.stop) // 2
+            call(slice(part.start, middle))
+            call(slice(middle, part.stop))
+            return
+        if keep_frs:
+            frs.append(realtime.marginals())
+
+    for s in range(0, len(inputs), realtime.batch):
+        call(slice(s, min(s + realtime.batch, len(inputs))))
+    return np.concatenate(p_step), np.concatenate(frs) if keep_frs else None
 
 
 def fitted(build, batch: int):
@@ -117,16 +152,16 @@ class Approaches:
         starts = np.asarray(accels, dtype=float) if start == "measured" else np.zeros((len(states), 2))
         return self._run(self.markov, list(starts), states, plans, vehicles, keep_frs)
 
-    def _run(self, realtime, firsts, states, plans, vehicles, keep_frs):
-        """P_k (B, G, K) and the marginals (or None) of one real-time path: `firsts` are what its
+    def _run(self, realtime: RealtimePath, inputs, states, plans, vehicles, keep_frs):
+        """P_k (B, G, K) and the marginals (or None) of one real-time path: `inputs` are what its
         `assess` takes first per vehicle (models, or start accelerations)."""
         B, G = plans.shape[:2]
         if self.collision == "first_hit":  # a FRS per (vehicle, plan)
             pairs = [(b, g) for b in range(B) for g in range(G)]
-            p_step, frs = self._batched(realtime, [firsts[b] for b, _ in pairs], [states[b] for b, _ in pairs],
-                                        [plans[b, g] for b, g in pairs], [vehicles[b] for b, _ in pairs], keep_frs)
+            p_step, frs = in_batches(realtime, [inputs[b] for b, _ in pairs], [states[b] for b, _ in pairs],
+                                     [plans[b, g] for b, g in pairs], [vehicles[b] for b, _ in pairs], keep_frs)
             return p_step.reshape(B, G, self.steps), frs
-        p_step, frs = self._batched(realtime, firsts, states, plans[:, 0], vehicles, keep_frs or G > 1)
+        p_step, frs = in_batches(realtime, inputs, states, plans[:, 0], vehicles, keep_frs or G > 1)
         if G == 1:
             return p_step[:, None], frs if keep_frs else None
         drift = self.engine.grid.drift(np.asarray(states, dtype=float)[:, 2:])[0]
@@ -134,28 +169,6 @@ class Approaches:
         scored = np.stack([self.engine.collision(self._device(frs[b]), vehicles[b], self.ego, seen[b])
                            for b in range(B)])
         return scored, frs if keep_frs else None
-
-    def _batched(self, realtime, firsts, states, plans, vehicles, keep_frs):
-        """`realtime.assess` over any number of vehicles, `batch` at a time; a call whose vehicles
-        occupy more cells than the kernels can index is split in halves until each part fits."""
-        p_step, frs = [], []
-
-        def call(part: slice):
-            try:
-                p_step.append(realtime.assess(firsts[part], states[part], plans[part], vehicles[part]))
-            except BatchTooLarge:
-                if part.stop - part.start == 1:
-                    raise
-                middle = (part.start + part.stop) // 2
-                call(slice(part.start, middle))
-                call(slice(middle, part.stop))
-                return
-            if keep_frs:
-                frs.append(realtime.marginals())
-
-        for s in range(0, len(firsts), realtime.batch):
-            call(slice(s, min(s + realtime.batch, len(firsts))))
-        return np.concatenate(p_step), np.concatenate(frs) if keep_frs else None
 
     def _device(self, marginal: np.ndarray):
         """A (K + 1, nx, ny) host marginal as the engine's (K + 1, nx ny) device array."""

@@ -12,7 +12,7 @@ from warpfrs.collision import Vehicle, half_extents
 from warpfrs.engine import Engine
 from warpfrs.errors import InputError
 from warpfrs.frs import propagate
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import LaunchForm, RealtimeFRS
 
 HALF = half_extents(Vehicle(), Vehicle())
 
@@ -97,7 +97,8 @@ def test_realtime_forms_equal_the_engine(device, case):
     steps, modes = problem.model.weights.shape
     gpu_form = {"kernel": "factored", "branchless": True, "run": 2, "scatter_moves": 1}  # checked on the CPU too
     for form in forms(device) + [gpu_form]:
-        realtime = RealtimeFRS(engine, steps=steps, modes=modes, collision="first_hit", **form)
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, collision="first_hit",
+                               form=LaunchForm.default(device, 1, **form))
         got = realtime(problem.model, problem.initial.state, plan)
         np.testing.assert_allclose(got, np.diff(hit_ref), atol=2e-6, err_msg=str(form))
 

@@ -16,8 +16,8 @@ from warpfrs.errors import InputError
 from warpfrs.frs import propagate
 from warpfrs.grid import Axis, Grid, Inputs
 from warpfrs.initial import Initial
-from warpfrs.markov_realtime import RealtimeMarkov
 from warpfrs.models import MarkovModel
+from warpfrs.realtime import RealtimeMarkov
 
 ATOL = 3e-6
 MODES = ("product", "first_hit")

@@ -14,8 +14,7 @@ from test_realtime import forms
 from warpfrs.engine import Engine
 from warpfrs.frs import propagate
 from warpfrs.grid import Grid
-from warpfrs.markov_realtime import RealtimeMarkov
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import LaunchForm, RealtimeFRS, RealtimeMarkov
 
 
 def moving_problem(rng, case, initial=None):
@@ -124,7 +123,8 @@ def test_realtime_paths_equal_the_engine(device, case, collision):
                 for s, p in zip(states, plans)]
     gpu_form = {"kernel": "factored", "branchless": True, "run": 2, "scatter_moves": 1}
     for form in forms(device) + [gpu_form]:
-        realtime = RealtimeFRS(engine, steps=steps, modes=modes, batch=2, collision=collision, **form)
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, batch=2, collision=collision,
+                               form=LaunchForm.default(device, 2, **form))
         got = realtime.assess([problem.model] * 2, states, plans)
         for b in range(2):
             np.testing.assert_allclose(got[b], expected[b].collision_step, atol=2e-6, err_msg=str(form))

@@ -17,7 +17,7 @@ from warpfrs.initial import Initial
 from warpfrs.kernels import lattice
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import PredictedModel
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import LaunchForm, RealtimeFRS
 
 # RealtimeFRS arguments: the scatter kernel over the states with mass and over support regions (its
 # CUDA launch), the factored kernel (always over regions) alone and with its first two moves
@@ -42,7 +42,7 @@ def test_matches_propagate_over_repeated_calls(device, form):
     """Each form over calls that reuse and outgrow the launch sizes."""
     grid = Grid(Axis(-2, 56, 2, "x"), Axis(-4, 4, 1, "y"), Axis(20, 32, 0.4, "vx"), Axis(-1.5, 1.5, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
-    realtime = RealtimeFRS(engine, steps=4, **form)
+    realtime = RealtimeFRS(engine, steps=4, form=LaunchForm.default(device, 1, **form))
     rng = np.random.default_rng(11)
     for call in range(5):  # new mixtures each call; the state repeats (staged regions reused), moves, comes back
         model = random_cases.random_model(rng, 4, 3)
@@ -65,7 +65,7 @@ def test_unforeseen_stuck_mass_falls_back_to_exact_boxes(device, form):
     ego = np.array([[2.0, 0.0], [2.0, 0.0]])
     expected = propagate(model, Initial(state=state), ego, engine=engine)
     assert expected.stuck[1] > 0.99
-    realtime = RealtimeFRS(engine, steps=2, modes=1, **form)
+    realtime = RealtimeFRS(engine, steps=2, modes=1, form=LaunchForm.default(device, 1, **form))
     np.testing.assert_allclose(realtime(model, state, ego), expected.collision_step, atol=1e-6)
     assert expected.collision_step[0] > 0.99
 
@@ -78,7 +78,7 @@ def test_batch_matches_one_vehicle_at_a_time(device, form):
     states = [[rng.uniform(0, 1), rng.uniform(-0.5, 0.5), rng.uniform(22, 30), rng.uniform(-0.5, 0.5)]
               for _ in range(3)]
     plans = [np.stack([rng.uniform(5, 40, 3), rng.uniform(-2, 2, 3)], axis=1) for _ in range(3)]
-    realtime = RealtimeFRS(engine, steps=3, batch=4, **form)
+    realtime = RealtimeFRS(engine, steps=3, batch=4, form=LaunchForm.default(device, 4, **form))
     got = realtime.assess(models, states, plans)  # three of the four slots
     for b in range(3):
         expected = propagate(models[b], Initial(state=states[b]), plans[b], engine=engine).collision_step
@@ -95,11 +95,10 @@ def test_batch_matches_one_vehicle_at_a_time(device, form):
 
 def two_vehicles(engine):
     """The kernels' per-vehicle argument for two vehicles in the road frame, nothing absorbed."""
-    wp, g, A = engine.wp, engine.grid, engine.absorber()
-    A.drift = wp.zeros(2, dtype=wp.vec2, device=engine.device)
-    A.frame = wp.array([[g.vx.n, g.vy.n]] * 2, dtype=wp.vec2i, device=engine.device)
-    A.half = wp.array([[4.0, 2.0]] * 2, dtype=wp.vec2, device=engine.device)
-    return A
+    wp, g = engine.wp, engine.grid
+    return engine.batch_absorber(wp.array([[4.0, 2.0]] * 2, dtype=wp.vec2, device=engine.device),
+                                 wp.zeros(2, dtype=wp.vec2, device=engine.device),
+                                 wp.array([[g.vx.n, g.vy.n]] * 2, dtype=wp.vec2i, device=engine.device))
 
 
 def test_scatter_over_boxes_of_several_vehicles(device):
@@ -148,7 +147,7 @@ def test_start_below_the_lowest_velocity_cell(device):
     expected = propagate(model, Initial(state=state), plan, engine=engine).collision_step
     assert expected.max() > 0.05
     for form in forms(device):
-        got = RealtimeFRS(engine, steps=3, **form)(model, state, plan)
+        got = RealtimeFRS(engine, steps=3, form=LaunchForm.default(device, 1, **form))(model, state, plan)
         np.testing.assert_allclose(got, expected, atol=2e-6)
 
 
@@ -165,9 +164,9 @@ def test_every_form_matches_reference(device, case):
     steps, modes = problem.model.weights.shape
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
     for form in forms(device):
-        realtime = RealtimeFRS(engine, steps=steps, modes=modes, **form)
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes, form=LaunchForm.default(device, 1, **form))
         got = realtime(problem.model, problem.initial.state, problem.ego_positions)
-        p = realtime.p.numpy()[0]  # a first call: p holds nothing outside this call's regions
+        p = realtime.distributions()[0]  # a first call: p holds nothing outside this call's regions
         np.testing.assert_allclose(p, p_ref, atol=2e-6)
         assert np.linalg.norm(p[1:] - p_ref[1:]) < 1e-5 * np.linalg.norm(p_ref[1:])
         np.testing.assert_allclose(got, pk_ref, atol=2e-6)
@@ -183,9 +182,10 @@ def test_moves_may_alternate_between_kernels():
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
     steps, modes = problem.model.weights.shape
     for pattern in ((True, False, True), (False, True, False)):
-        realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="auto", schedule=pattern)
+        realtime = RealtimeFRS(engine, steps=steps, modes=modes,
+                               form=LaunchForm.default("cpu", kernel="auto", schedule=pattern))
         realtime(problem.model, problem.initial.state, problem.ego_positions)
-        np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
+        np.testing.assert_allclose(realtime.distributions()[0], p_ref, atol=2e-6)
 
 
 def test_branchless_step_where_a_velocity_cell_admits_almost_nothing():
@@ -209,9 +209,10 @@ def test_branchless_step_where_a_velocity_cell_admits_almost_nothing():
     exact = propagate(model, Initial(state=state), ego, engine=engine)
     assert exact.collision_step[4] > 0.5  # the case keeps its mass: the lost P_k were large
     for branchless in (False, True):
-        realtime = RealtimeFRS(engine, steps=5, kernel="factored", branchless=branchless)
+        form = LaunchForm.default("cpu", kernel="factored", branchless=branchless)
+        realtime = RealtimeFRS(engine, steps=5, form=form)
         np.testing.assert_allclose(realtime.assess([model], [state], [ego])[0], exact.collision_step, atol=2e-6)
-        assert np.isfinite(realtime.p.numpy()).all()
+        assert np.isfinite(realtime.distributions()).all()
 
 
 @pytest.mark.parametrize("case", range(6))
@@ -225,17 +226,17 @@ def test_branchless_kernels_on_the_cpu(case):
     engine = Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, "cpu")
     steps, modes = problem.model.weights.shape
     run = (1, 2, 4)[case % 3]
-    realtime = RealtimeFRS(engine, steps=steps, modes=modes, kernel="factored", run=run, branchless=True)
+    realtime = RealtimeFRS(engine, steps=steps, modes=modes,
+                           form=LaunchForm.default("cpu", kernel="factored", run=run, branchless=True))
     got = realtime(problem.model, problem.initial.state, problem.ego_positions)
     pk_ref, _ = reference.collision(problem.grid, p_ref, Vehicle(), Vehicle(), problem.ego_positions)
-    np.testing.assert_allclose(realtime.p.numpy()[0], p_ref, atol=2e-6)
+    np.testing.assert_allclose(realtime.distributions()[0], p_ref, atol=2e-6)
     np.testing.assert_allclose(got, pk_ref, atol=2e-6)
 
 
 def test_a_negative_count_of_scattered_moves_is_refused():
-    engine = Engine(Grid.paper(), Inputs.paper(), Constraints(), 0.4, "split", "cpu")
     with pytest.raises(InputError, match="scatter_moves"):
-        RealtimeFRS(engine, steps=5, kernel="factored", scatter_moves=-1)
+        LaunchForm.default("cpu", kernel="factored", scatter_moves=-1)
 
 
 def test_a_batch_beyond_32_bit_indexing_is_refused():
@@ -251,7 +252,7 @@ def test_a_batch_beyond_memory_is_refused_before_allocating(make, monkeypatch):
     """With 8 MiB said to be free, a batch whose buffers need more is one InputError naming batch
     and both sizes, raised before any buffer exists; a single vehicle still fits."""
     import warpfrs.engine
-    from warpfrs.markov_realtime import RealtimeMarkov
+    from warpfrs.realtime import RealtimeMarkov
 
     monkeypatch.setattr(warpfrs.engine, "available_memory", lambda device: 8 << 20)
     cls = {"RealtimeFRS": RealtimeFRS, "RealtimeMarkov": RealtimeMarkov}[make]
@@ -302,7 +303,7 @@ def test_boxes_per_vehicle_and_marginals(device, form, collision):
     plans = [np.stack([8.0 + 9.0 * np.arange(1, 4) + rng.uniform(-2, 2, 3), rng.uniform(-1, 1, 3)], axis=1)
              for _ in range(2)]
     boxes = [Vehicle(4.5, 1.9), Vehicle(15.0, 2.5)]
-    realtime = RealtimeFRS(engine, steps=3, batch=2, collision=collision, **form)
+    realtime = RealtimeFRS(engine, steps=3, batch=2, collision=collision, form=LaunchForm.default(device, 2, **form))
     got = realtime.assess(models, states, plans, vehicles=boxes)
     frs = realtime.marginals()
     for b in range(2):

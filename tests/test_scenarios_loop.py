@@ -5,7 +5,7 @@ from fake_predictor import RecordingPredictor
 
 from predictor.data.features import build_features
 from scenarios import risk_loop
-from scenarios.approaches import Approaches, fitted
+from scenarios.approaches import fitted, in_batches
 from scenarios.cutin import CutIn
 from warpfrs import Axis, Grid
 from warpfrs.errors import BatchTooLarge
@@ -87,16 +87,15 @@ class _Limited:
         return self._last[:, :, None] + 0.5
 
 
-def test_a_call_too_large_for_the_kernels_is_split_until_it_fits(engine):
-    approaches = Approaches(engine, names=("predicted",), steps=2)
+def test_a_call_too_large_for_the_kernels_is_split_until_it_fits():
     states = [[float(i), 0.0, 0.0, 0.0] for i in range(11)]
     limited = _Limited(batch=8, fit=3)
-    p, frs = approaches._batched(limited, [None] * 11, states, [None] * 11, [None] * 11, keep_frs=True)
+    p, frs = in_batches(limited, [None] * 11, states, [None] * 11, [None] * 11, keep_frs=True)
     np.testing.assert_array_equal(p[:, 0], np.arange(11))  # every vehicle once, in order
     np.testing.assert_array_equal(frs[:, 0, 0], np.arange(11) + 0.5)
     assert limited.calls == [8, 4, 2, 2, 4, 2, 2, 3]  # 8 -> 4 + 4 -> 2 + 2 each; the last 3 fit
     with pytest.raises(BatchTooLarge):
-        approaches._batched(_Limited(batch=8, fit=0), [None], states[:1], [None], [None], keep_frs=False)
+        in_batches(_Limited(batch=8, fit=0), [None], states[:1], [None], [None], keep_frs=False)
 
 
 def test_a_batch_the_device_cannot_hold_is_built_smaller():

@@ -8,9 +8,8 @@ import random_cases
 
 from warpfrs import Axis, Constraints, Engine, Grid, Initial, Inputs, propagate
 from warpfrs.errors import InputError
-from warpfrs.guard import OneCaller
-from warpfrs.markov_realtime import RealtimeMarkov
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import RealtimeFRS, RealtimeMarkov
+from warpfrs.realtime.guard import OneCaller
 
 GRID = Grid(Axis(-6, 12, 1, "x"), Axis(-3, 3, 0.5, "y"), Axis(20, 30, 0.4, "vx"), Axis(-1, 1, 0.2, "vy"), "moving")
 

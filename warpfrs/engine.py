@@ -28,6 +28,7 @@ KERNELS = ("scatter", "gather")
 CHUNK = 1024  # states per partial sum in the deterministic reductions
 BUCKETS = 256  # addresses the scatter kernels spread their outside / stuck atomics over
 FLOAT32_WHOLE = 2 ** 24  # float32 holds every whole number up to here: a farther index loses its cell
+INDEX_LIMIT = 2 ** 31  # the kernels index and count in int32: every index and stamp stays below this
 MAX_TRANSFERS = 2e10  # state-input transfers of one run (the paper's grid, K = 5: 1.6e8)
 HOST_BYTES_PER_STATE = 32  # p0 in float64, its float32 copy, the CPU's source list, a normal's product
 
@@ -100,17 +101,34 @@ class Engine:
         its grid frame (`Grid.drift`) and the first-hit collision mode against the ego's planned
         centres `plans` ((K, 2), in that frame, see `frame_plans`) with the two boxes (default
         4 m x 2 m); `plans` None: the product mode, nothing absorbed."""
-        wp, A = self.wp, lattice.Absorb()
-        A.half = wp.array([half_extents(vehicle or Vehicle(), ego or Vehicle())], dtype=wp.vec2, device=self.device)
+        wp = self.wp
         drift, cell = self.grid.drift(velocity)
-        A.drift = wp.array([drift], dtype=wp.vec2, device=self.device)
-        A.frame = wp.array([cell], dtype=wp.vec2i, device=self.device)
-        if plans is None:
-            A.on, A.ego = 0, self._no_plan
-        else:
+        if plans is not None:
             plans = np.asarray(plans, dtype=np.float32)
-            A.on, A.ego = 1, wp.array(plans.reshape((-1,) + plans.shape[-2:]), dtype=wp.vec2, device=self.device)
+            plans = wp.array(plans.reshape((-1,) + plans.shape[-2:]), dtype=wp.vec2, device=self.device)
+        return self.batch_absorber(
+            wp.array([half_extents(vehicle or Vehicle(), ego or Vehicle())], dtype=wp.vec2, device=self.device),
+            wp.array([drift], dtype=wp.vec2, device=self.device), wp.array([cell], dtype=wp.vec2i, device=self.device),
+            plans)
+
+    def batch_absorber(self, half, drift, frame, plans=None):
+        """The `Absorb` argument of B vehicles from device arrays the caller keeps (and may refill
+        between launches): half (B,) vec2 half extents of the two boxes, drift (B,) vec2 m/s and
+        frame (B,) vec2i (`Grid.drift`), plans (B, K) vec2 the ego's centres in each grid frame,
+        None for the product mode (nothing absorbed)."""
+        A = lattice.Absorb()
+        A.half, A.drift, A.frame = half, drift, frame
+        A.on, A.ego = (0, self._no_plan) if plans is None else (1, plans)
         return A
+
+    def region_sources(self, lo, n, offsets, x_start, y_start):
+        """The kernels' `Sources` over B vehicles' sheared regions (`support.sheared`) from device
+        arrays the caller keeps: lo, n (B,) vec4i, offsets (B + 1,) int32 prefix sums of their cells,
+        x_start (B, nvx) and y_start (B, nvy) int32 each velocity cell's first position cell."""
+        S = lattice.Sources()
+        S.lo, S.n, S.offsets, S.listed, S.list = lo, n, offsets, 0, self._no_list
+        S.sheared, S.x_start, S.y_start = 1, x_start, y_start
+        return S
 
     def frame_plans(self, plans, drift):
         """Planned ego centres (..., K, 2) given in the road-anchored grid frame, as seen from a

@@ -14,92 +14,27 @@ thread order. It is the same step as `steps.scatter`; off-grid shares are not ta
 real-time path reads only P_k), stuck mass is. `specialised` builds the step kernels, and the
 normaliser that writes the shares, for one input shape; a thread computes a run of cells.
 
-Where a velocity lands is a table per (input row, target cell) of its at most two source cells
-and their position shifts (`velocity_sources`), so clamping at the axis ends follows the scatter
-kernel exactly; a position moves by the same whole number of cells plus one fraction for every
-cell of its axis (`landing`).
+Where a velocity lands comes from the tables of `kernels/landing.py`.
 """
 import numpy as np
 import warp as wp
 
 from warpfrs.kernels.lattice import (
-    SNAP,
     Absorb,
     Lattice,
     Sources,
     absorbs,
-    axis_weight,
     batch_member,
     box_cell,
-    centre,
     clear_region,
-    displacement,
-    first_source,
     flat,
     in_row,
-    snapped,
-    sped,
     velocity_rows,
 )
 
 wp.set_module_options({"enable_backward": False})
 
 MAX_AX = 31  # ax rows of one bit row of admissible inputs (the paper has 9)
-
-
-@wp.func
-def landing(L: Lattice, axis: int, v: float, a: float):
-    """How every cell of position axis `axis` (0 or 1) moves with velocity v and acceleration a:
-    its mass lands `off` cells further with weight w0 and off + 1 cells further with weight w1."""
-    d = displacement(L, axis, v, a)
-    if L.split != 0:
-        g = snapped(d)
-        off = int(wp.floor(g))
-        w1 = g - float(off)
-        return off, 1.0 - w1, w1
-    return int(wp.floor(d + 0.5)), 1.0, 0.0
-
-
-@wp.kernel
-def velocity_sources(L: Lattice, axis: int, moves: wp.array3d(dtype=wp.vec4i), shares: wp.array3d(dtype=wp.vec4),
-                     overflow: wp.array(dtype=int)):
-    """How mass reaches velocity cell t of axis `axis` (2: vx, 3: vy) under input row a, in a
-    grid frame drifting at the centre of velocity cell r of that axis (r = n: the road frame,
-    no drift): from at most two source cells s, each with the shift `off` of its paired position
-    axis (`landing` of the velocity relative to the frame). moves[r, a, t] = (s0, off0, s1,
-    off1); shares[r, a, t] = the two position weights of each slot times the slot's velocity
-    weight (unused slot: slot 0 repeated with weights 0, so the step kernels may load it without
-    branching).
-
-    Sources that land beyond half a cell off the axis are left out (no input reaching there is
-    admissible); at most two remain, `overflow` counts the cells where more would."""
-    r, a, t = wp.tid()
-    acc = L.a_lo[axis - 2] + L.a_step[axis - 2] * float(a)
-    n = L.n[axis]
-    drift = wp.where(r < n, centre(L, axis, r), 0.0)
-    first = first_source(L, t, acc * L.dt / L.step[axis])
-    found = int(0)
-    move = wp.vec4i(t, 0, t, 0)
-    share = wp.vec4()
-    for s in range(wp.max(first, 0), wp.min(first + 4, n)):
-        f = sped(L, axis, s, acc)
-        if f >= -0.5 - SNAP and f <= float(n) - 0.5 + SNAP:
-            w = axis_weight(L, f, n, 1, t)
-            if w > 0.0:
-                off, w0, w1 = landing(L, axis - 2, centre(L, axis, s) - drift, acc)
-                if found < 2:
-                    move[2 * found] = s
-                    move[2 * found + 1] = off
-                    share[2 * found] = w * w0
-                    share[2 * found + 1] = w * w1
-                found += 1
-    if found > 2:
-        wp.atomic_add(overflow, 0, 1)
-    if found == 1:
-        move[2] = move[0]
-        move[3] = move[1]
-    moves[r, a, t] = move
-    shares[r, a, t] = share
 
 
 @wp.kernel
@@ -181,10 +116,21 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         return _SPECIALISED[key]
     module = f"{__name__}_{n_ax}x{n_ay}_run{run}" + ("_branchless" if branchless else "")
     wp.set_module_options({"enable_backward": False, "max_unroll": max(n_ax, n_ay, run + 1)}, module=module)
-    rows_t = wp.types.vector(length=n_ax, dtype=float)
-    line_t = wp.types.vector(length=run + 1, dtype=float)  # a run's sources along its axis
-    runs_t = wp.types.vector(length=run, dtype=float)
-    block_t = wp.types.matrix(shape=(run, n_ax), dtype=float)  # a run's h rows
+    types = run_types(n_ax, run)
+    _SPECIALISED[key] = (_normaliser(module, n_ax, n_ay), _lateral(module, n_ax, n_ay, branchless, run, types),
+                         _longitudinal(module, n_ax, branchless, run, types))
+    return _SPECIALISED[key]
+
+
+def run_types(n_ax: int, run: int) -> tuple:
+    """The vector types of the factored step's threads: the shares of the ax rows (n_ax), a run's
+    sources along its axis (run + 1), a run's totals (run) and a run's h rows (run x n_ax)."""
+    return (wp.types.vector(length=n_ax, dtype=float), wp.types.vector(length=run + 1, dtype=float),
+            wp.types.vector(length=run, dtype=float), wp.types.matrix(shape=(run, n_ax), dtype=float))
+
+
+def _normaliser(module: str, n_ax: int, n_ay: int):
+    """The kernel that writes Z and the factored step's shares (see `specialised`)."""
 
     @wp.kernel(module=module)
     def normaliser(bits: wp.array2d(dtype=wp.int32), q: wp.array2d(dtype=float), z: wp.array2d(dtype=float),
@@ -217,6 +163,13 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         for a in range(n_ax):
             c[((r * n_ay + ib) * n_ax + a) * z.shape[1] + v] = wp.where(
                 (admitted >> a) & 1 != 0 and total > 0.0, q[r, a * n_ay + ib] / held, 0.0)
+
+    return normaliser
+
+
+def _lateral_parts(n_ax: int, branchless: bool, run: int, types: tuple) -> tuple:
+    """The Warp functions of `lateral`: (lateral_line, spread, second_source)."""
+    rows_t, line_t, _, block_t = types
 
     @wp.func
     def lateral_line(p: wp.array(dtype=float), src: Sources, b: int, lo: wp.vec4i, n: wp.vec4i, row: int,
@@ -266,6 +219,14 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         held = sb >= lo[3] and sb < lo[3] + n[3]
         line = lateral_line(p, src, b, lo, n, row, plane, top, iy, sb, move[3], held)
         return spread(block, line, share[2], share[3], c, shares + sb, plane)
+
+    return lateral_line, spread, second_source
+
+
+def _lateral(module: str, n_ax: int, n_ay: int, branchless: bool, run: int, types: tuple):
+    """The lateral gather of the factored step (see `specialised`)."""
+    block_t = types[3]
+    lateral_line, spread, second_source = _lateral_parts(n_ax, branchless, run, types)
 
     @wp.kernel(module=module)
     def lateral(L: Lattice, p: wp.array(dtype=float), c: wp.array(dtype=float), k: int, steps: int,
@@ -321,6 +282,13 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
             if rx < m[0] and ry + j < m[1]:
                 for a in range(n_ax):
                     h[a * columns + cell + j * m[2] * m[3]] = block[j, a]
+
+    return lateral
+
+
+def _longitudinal(module: str, n_ax: int, branchless: bool, run: int, types: tuple):
+    """The longitudinal gather of the factored step (see `specialised`)."""
+    _, line_t, runs_t, _ = types
 
     @wp.func
     def longitudinal_line(h: wp.array(dtype=float), base: int, mid: Sources, b: int, lo: wp.vec4i, n: wp.vec4i,
@@ -404,5 +372,4 @@ def specialised(n_ax: int, n_ay: int, branchless: bool, run: int):
         if absorbed > 0.0:
             wp.atomic_add(summary, b, k, wp.float64(absorbed))
 
-    _SPECIALISED[key] = (normaliser, lateral, longitudinal)
-    return _SPECIALISED[key]
+    return longitudinal

@@ -5,7 +5,7 @@ measured acceleration, and each move first mixes the inputs of every state with 
 1 / ((i - j)^2 + gamma) on each input axis (normalised over the admissible inputs, weighted by a
 free-driving priority), then moves every (state, input) pair by the engine's transitions,
 keeping its input (`kernels/markov.py`). The FRS is the state marginal; `q` the input marginal
-after each mix. `markov_realtime.RealtimeMarkov` runs the same chain for many vehicles per call.
+after each mix. `realtime.markov.RealtimeMarkov` runs the same chain for many vehicles per call.
 """
 from dataclasses import dataclass
 from typing import Optional
@@ -134,7 +134,7 @@ def propagate_joint(engine, p0: np.ndarray, u0: int, prio: np.ndarray, gamma: fl
         wp.array(p0.ravel()[cells].astype(np.float32), dtype=wp.float32, device=dev), *unused])
     joint_next = wp.empty(n * n_u, dtype=wp.float32, device=dev)
     norm, chosen, aff, stuck_cells = mixing_tables(engine, prio, gamma)
-    mix_states, _ = kernels.specialised(*engine.inputs.shape)
+    mix_states = kernels.mix_states(*engine.inputs.shape)
     p = wp.zeros((steps + 1, n), dtype=wp.float32, device=dev)
     outside = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
     stuck = wp.zeros((steps + 1, BUCKETS), dtype=wp.float64, device=dev)
