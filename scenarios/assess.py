@@ -32,10 +32,11 @@ import numpy as np
 from predictor.constants import FUTURE_EVERY, HISTORY
 from predictor.data.samples import Scene, features_at, frames_per_step
 from scenarios import execution
+from scenarios.alarm import LEVEL, RULE, THRESHOLD, alarms
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
-from scenarios.plots import DPI, LABELS, LEVEL
-from scenarios.risk_loop import DT, EVERY, STEPS, THRESHOLD
+from scenarios.plots import DPI, LABELS
+from scenarios.risk_loop import DT, EVERY, STEPS
 from scenarios.traffic_risk import REACH_X
 from warpfrs import Grid
 from warpfrs.collision import Vehicle, combine, half_extents
@@ -245,7 +246,7 @@ def assess(selection: Selection, predictor, engine, names=("predicted", "markov"
 
 
 def summary(a: Assessment) -> dict:
-    """Neighbours and rows assessed, the largest P_col and the alarms (P_col > THRESHOLD) per approach."""
+    """Neighbours and rows assessed, the largest P_col and the alarms (``scenarios.alarm``) per approach."""
     ids, times = a.neighbour, a.row_times
     out = {"neighbours": len(set(ids.tolist())), "assessments": len(a.rows), "skipped_off_grid": a.skipped,
            "max_p_col": {}, "alarms": {}}
@@ -254,7 +255,7 @@ def summary(a: Assessment) -> dict:
         top = int(np.argmax(p)) if len(p) else None
         out["max_p_col"][name] = None if top is None else {"p_col": round(float(p[top]), 6), "vehicle": int(ids[top]),
                                                            "time": round(float(times[top]), 2)}
-        alarm = p > THRESHOLD
+        alarm = alarms(p)
         out["alarms"][name] = {"assessments": int(alarm.sum()), "vehicles": sorted(set(ids[alarm].tolist())),
                                "first_time": round(float(times[alarm].min()), 2) if alarm.any() else None,
                                "with_overlap": int((alarm & a.overlap).sum())}
@@ -276,13 +277,13 @@ def describe(rec: dict) -> list:
         top, alarm = s["max_p_col"][name], s["alarms"][name]
         first = f", first at {alarm['first_time']:.2f} s, vehicles {alarm['vehicles']}" if alarm["assessments"] else ""
         lines.append(f"  {name:<16} max P_col {100 * top['p_col']:5.1f}% (vehicle {top['vehicle']} at "
-                     f"{top['time']:.2f} s); alarms (P_col > {LEVEL}): {alarm['assessments']}{first}")
+                     f"{top['time']:.2f} s); alarms ({RULE}): {alarm['assessments']}{first}")
     return lines
 
 
 def totals(records: list) -> dict:
     """The summary of several (recording, ego) ``record``s: counts, overlaps seen, and per approach the
-    alarms (P_col > THRESHOLD), those with an overlap, the egos with one, and the largest P_col."""
+    alarms, those with an overlap, the egos with one, and the largest P_col."""
     summaries = [r["summary"] for r in records]
     out = {"egos": len(records), "recordings": len({r["recording"] for r in records}),
            "assessment_times": sum(len(r["times"]) for r in records),
@@ -310,7 +311,7 @@ def describe_totals(t: dict) -> list:
         top = a["max_p_col"]
         where = "" if top is None else (f"; max P_col {100 * top['p_col']:5.1f}% (recording {top['recording']}, ego "
                                         f"{top['ego']}, vehicle {top['vehicle']} at {top['time']:.2f} s)")
-        lines.append(f"  {name:<16} alarms (P_col > {LEVEL}): {a['alarms']} ({a['with_overlap']} with an overlap), "
+        lines.append(f"  {name:<16} alarms ({RULE}): {a['alarms']} ({a['with_overlap']} with an overlap), "
                      f"{count(a['egos_alarmed'], 'ego')} with one{where}")
     return lines
 

@@ -24,7 +24,8 @@ All functions return the ``matplotlib.figure.Figure`` they wrote (no pyplot, no 
 """
 import numpy as np
 
-from scenarios.risk_loop import DT, THRESHOLD
+from scenarios.alarm import LEVEL, THRESHOLD
+from scenarios.risk_loop import DT
 
 MIN_SHOWN = 0.01
 LABELS = {"predicted": "prediction-based (ours)", "markov": "Markov baseline (zero input)",
@@ -38,7 +39,6 @@ SWEEP_KEYS = {"v_ego": ("ego speed", "m/s"), "v_diff": ("ego speed minus the oth
 MAP_WIDTH = 9.0    # in, width of a road map's axes
 MARGIN = 6.0       # m along x around the drawn cells and boxes
 DPI = 120
-LEVEL = f"{THRESHOLD:.0%}"   # the alarm level as text, "20%"
 
 
 def _box(ax, centre, event, colour, dashed, label=None):

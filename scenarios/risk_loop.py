@@ -18,6 +18,7 @@ import numpy as np
 from predictor.constants import DT, HISTORY, HORIZON, STEP
 from predictor.data.features import build_features
 from scenarios import execution
+from scenarios.alarm import THRESHOLD, alarms, first_alarm  # noqa: F401  (THRESHOLD: read here by rerun_log)
 from scenarios.approaches import Approaches
 from warpfrs import Constraints, Engine, Grid, Inputs
 from warpfrs.collision import Vehicle, combine
@@ -25,7 +26,6 @@ from warpfrs.errors import InputError
 
 EVERY = 0.2        # s between assessment times
 STEPS = HORIZON    # FRS steps of DT (2-s horizon)
-THRESHOLD = 0.2    # P_col alarm level
 HISTORY_OFFSETS = STEP * (np.arange(HISTORY) - (HISTORY - 1))   # (11,) s, -2.0 .. 0
 
 
@@ -111,9 +111,8 @@ class LoopResult:
         return self.origin[index] + (0.0 if self.drift is None else self.drift[index] * step * DT)
 
     def t20(self, name: str):
-        """First assessment time (s) whose P_col exceeds the threshold, None if none does."""
-        above = np.flatnonzero(self.p_col[name] > THRESHOLD)
-        return float(self.times[above[0]]) if len(above) else None
+        """First assessment time (s) with an alarm (``scenarios.alarm``), None if none has one."""
+        return first_alarm(self.times, self.p_col[name])
 
     def lead(self, markov: str = "markov"):
         """How much earlier (s) the predicted approach crosses 20% than ``markov``; None if one never does."""
@@ -164,7 +163,7 @@ class RiskLoop:
         for i, t in enumerate(tqdm(times, desc=event.name, unit="assessment", disable=not self.progress)):
             now = event.other(t)
             state = [[0.0, 0.0, now.velocity[0, 0], now.velocity[0, 1]]]
-            due = [n for n in names if not (self.stop_above and i and np.nanmax(result.p_col[n][:i]) > THRESHOLD)]
+            due = [n for n in names if not (self.stop_above and i and alarms(np.nanmax(result.p_col[n][:i])))]
             scored = self.approaches.assess(prediction, [i], state, now.acceleration, ego_plan(event, t)[None, None],
                                             [box], names=due, keep_frs=self.keep_frs)
             for name, (p_step, frs) in scored.items():

@@ -21,11 +21,11 @@ import functools
 
 import numpy as np
 
+from scenarios.alarm import THRESHOLD, alarms
 from warpfrs.errors import InputError
 
 FIXED_EDGES = (0.0, 0.02, 0.1, 0.2, 0.4, 0.7, 1.0)
 THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
-SUMMARY_THRESHOLD = 0.2  # the alarm threshold format_summary reports
 _BLOCK_ENTRIES = 1 << 18  # matrix entries per block of bootstrap draws (a block stays in cache)
 
 
@@ -168,16 +168,17 @@ def ece(p, y, edges=FIXED_EDGES) -> float:
 
 
 def alarm_rates(p, y, thresholds=THRESHOLDS) -> list:
-    """Per threshold t (an alarm is p >= t): dicts threshold, true_alarm_rate (share of y = 1 alarmed) and
-    false_alarm_rate (share of y = 0 alarmed), a rate None when its class is missing. p, y: (N,)."""
+    """Per threshold t (an alarm is p >= t, ``scenarios.alarm``): dicts threshold, true_alarm_rate (share
+    of y = 1 alarmed) and false_alarm_rate (share of y = 0 alarmed), a rate None when its class is missing.
+    p, y: (N,)."""
     p, y = _forecasts(p, y)
     t = _array("thresholds", thresholds)
     if len(t) == 0 or not np.all((t >= 0) & (t <= 1)):
         raise InputError(f"thresholds: expected one or more values in [0, 1], got {t.tolist()}")
-    alarms = p[None, :] >= t[:, None]  # (T, N)
+    alarmed = alarms(p[None, :], t[:, None])  # (T, N)
     pos = y == 1
     n1, n0 = int(pos.sum()), int((~pos).sum())
-    caught, false = alarms[:, pos].sum(1), alarms[:, ~pos].sum(1)
+    caught, false = alarmed[:, pos].sum(1), alarmed[:, ~pos].sum(1)
     return [{"threshold": float(t[i]), "true_alarm_rate": float(caught[i] / n1) if n1 else None,
              "false_alarm_rate": float(false[i] / n0) if n0 else None} for i in range(len(t))]
 
@@ -346,7 +347,7 @@ def _value(s: dict, key: str) -> str:
 
 
 def _rate(s: dict, key: str) -> str:
-    row = next((r for r in s["alarm_rates"] if np.isclose(r["threshold"], SUMMARY_THRESHOLD)), None)
+    row = next((r for r in s["alarm_rates"] if np.isclose(r["threshold"], THRESHOLD)), None)
     return "-" if row is None or row[key] is None else f"{row[key]:.3f}"
 
 
@@ -364,8 +365,8 @@ def format_summary(summaries: dict) -> str:
             *((label, [_value(s, key) for s in cols]) for label, key in
               (("Brier", "brier"), ("log loss", "log_loss"), ("AUROC", "auroc"), ("ECE fixed", "ece_fixed"),
                ("ECE equal-count", "ece_equal_count"))),
-            (f"caught collisions, P >= {SUMMARY_THRESHOLD:g}", [_rate(s, "true_alarm_rate") for s in cols]),
-            (f"alarms on non-collisions, P >= {SUMMARY_THRESHOLD:g}", [_rate(s, "false_alarm_rate") for s in cols])]
+            (f"caught collisions, P >= {THRESHOLD:g}", [_rate(s, "true_alarm_rate") for s in cols]),
+            (f"alarms on non-collisions, P >= {THRESHOLD:g}", [_rate(s, "false_alarm_rate") for s in cols])]
     bins = cols[0]["reliability"]
     for k, b in enumerate(bins):
         close = "]" if k == len(bins) - 1 else ")"

@@ -2,14 +2,15 @@
 
 The paper's 33 cut-in events: v_ego 25..35 m/s in 1 m/s steps, v_s = v_ego - v_diff with v_diff in
 {2, 3, 4}. Rear-end sweeps: gaps x decelerations. Per event the crash time and each approach's
-first time above 20%; the lead is t20_markov - t20_predicted (s, positive = the prediction-based
-approach warns earlier), averaged over the events where both cross.
+first alarm at 20% (``t20``; ``scenarios.alarm``: P_col >= 20%); the lead is t20_markov -
+t20_predicted (s, positive = the prediction-based approach warns earlier), averaged over the
+events where both cross.
 
 Near-miss twins (``twin_events``): per crash event of a cut-in sweep, the aborted cut-in and the
 wide gap of ``scenarios.cutin``, events that never crash, each assessed at its crash event's
 assessment times (0, 0.2, ... s before the crash time). Per approach and alarm threshold theta
 (``SWEEP_THRESHOLDS``: calibrate's 0.05 .. 0.5 and 0.6 .. 0.9, since a near miss may keep an
-approach above 50%; P_col >= theta raises an alarm):
+approach above 50%; an alarm is P_col >= theta, ``scenarios.alarm``):
 
 - first alarm of a run: its first assessment time t_i with P_col(t_i) >= theta; none if no t_i has.
 - warning time of a crash event: its crash time minus its first alarm (s); without an alarm the
@@ -25,8 +26,7 @@ approach above 50%; P_col >= theta raises an alarm):
   when either approach has no matched threshold or no event is warned by both.
 
 The twins' alarms need every assessment time, the warning times every threshold's first crossing:
-these tables refuse runs with skipped (NaN) times (``RiskLoop(stop_above=True)``). ``t20`` keeps
-its strict P_col > 20%.
+these tables refuse runs with skipped (NaN) times (``RiskLoop(stop_above=True)``).
 
 Scale-out (``scenarios.execution``): each crash event with its twins is a unit (``units``), whose
 result holds the P_col series of its runs (``run_record``); ``unit_runs`` turns the results back
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios import execution
+from scenarios import alarm, execution
 from scenarios.cutin import AbortedCutIn, CutIn, aborted_twin, wide_gap_twin
 from scenarios.rearend import RearEnd
 from scenarios.risk_loop import LoopResult, RiskLoop
@@ -197,13 +197,12 @@ def twin_record(twin: Twin, result) -> dict:
 
 
 def first_alarm(result, name: str, threshold: float):
-    """First assessment time (s) of ``result`` with P_col >= ``threshold`` for approach ``name``; None
-    if none; InputError when the run skipped times."""
+    """First assessment time (s) of ``result`` with an alarm at ``threshold`` for approach ``name``;
+    None if none; InputError when the run skipped times."""
     p = result.p_col[name]
     if np.isnan(p).any():
         raise InputError(f"p_col: {name} skipped assessment times; run the loop without stop_above")
-    hit = np.flatnonzero(p >= threshold)
-    return float(result.times[hit[0]]) if len(hit) else None
+    return alarm.first_alarm(result.times, p, threshold)
 
 
 def warning_table(crashes, twins, thresholds=SWEEP_THRESHOLDS) -> dict:

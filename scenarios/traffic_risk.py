@@ -6,13 +6,15 @@ away, observed over [t, t + 2 s], whose actual future positions at t + 0.4 .. t 
 plan. The surrounding vehicle's inputs are built exactly as its training samples are
 (``sample_arrays``). A pair is a conflict when the two 4 m x 2 m boxes (the engine's default) overlap at
 any 25 Hz frame of (t, t + 2 s]; the false-alarm share is the share of non-conflict pairs whose
-P_col exceeds 20%. Pairs whose speed at t is off the grid's velocity axes are skipped and counted.
+P_col raises an alarm (``scenarios.alarm``: P_col >= 20%). Pairs whose speed at t is off the
+grid's velocity axes are skipped and counted.
 """
 import numpy as np
 
 from predictor.constants import STEP
 from predictor.data.samples import candidates, frames_per_step, sample_arrays
-from scenarios.risk_loop import DT, STEPS, THRESHOLD
+from scenarios.alarm import alarms
+from scenarios.risk_loop import DT, STEPS
 from warpfrs.collision import Vehicle, combine, half_extents
 
 REACH_X = 30.0   # m, how far ahead or behind an ego may be
@@ -78,7 +80,7 @@ def run_pairs(loop, scenes, pairs) -> dict:
     out = {"pairs": int(len(is_conflict)), "conflicts": int(is_conflict.sum()), "skipped_off_grid": skipped,
            "false_alarm_share": {}, "alarms_in_conflicts": {}}
     for name, values in p_col.items():
-        alarm = np.array(values) > THRESHOLD
+        alarm = alarms(values)
         calm = ~is_conflict
         out["false_alarm_share"][name] = round(float(alarm[calm].mean()), 4) if calm.any() else None
         out["alarms_in_conflicts"][name] = int(alarm[is_conflict].sum())

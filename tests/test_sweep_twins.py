@@ -128,8 +128,8 @@ def test_warning_table_on_hand_built_series():
             assert (r["warned_share"], r["false_alarm_share"]) == pytest.approx((warned, false)), (name, r)
             assert r["mean_warning_time"] == (None if mean is None else pytest.approx(mean)), (name, r)
             assert r["warned"] == 2 * warned and r["false_alarms"] == 2 * false
-    # P_col = 0.2 alarms at 20% (>=), where t20 (>) does not cross
-    assert CRASHES[1].t20("predicted") is None
+    # P_col = 0.2 alarms at 20% (>=, scenarios.alarm), in t20 as in the table
+    assert CRASHES[1].t20("predicted") == pytest.approx(1.0)
     matched = sweep.matched_thresholds(table, len(TWINS))
     assert matched == {"predicted": .15, "markov": .4}
     # at 15% ours warns at 0.6 s and 1.0 s, at 40% the baseline only the second crash, at 0.2 s

@@ -3,6 +3,7 @@ import time
 from argparse import BooleanOptionalAction
 
 from scenarios import execution, sweep
+from scenarios.alarm import LEVEL, RULE
 from scenarios.commands.common import add_common_args, check_outputs, finish, loop, markov_names, models, write_rerun
 from scenarios.cutin import CutIn
 from scenarios.event_recording import check_event, write_event
@@ -159,7 +160,7 @@ def _print_event(event, result) -> None:
 
     print(f"{event.name}: crash at {result.crash_time:.3f} s; {len(result.times)} assessments")
     for name in result.p_col:
-        print(f"  {name:<16} P_col > 20% at {when(result.t20(name)):>8}   "
+        print(f"  {name:<16} {RULE} at {when(result.t20(name)):>8}   "
               f"({result.ms_per_assessment(name):.0f} ms per assessment)")
     for name in result.p_col:
         if name != "predicted":
@@ -226,7 +227,7 @@ def _print_sweep(pairs, twin_pairs, title, seconds, paper_lead) -> dict:
         record.update(sweep.twins_record(pairs, twin_pairs))
     print(f"{title}: {len(pairs)} events" + (f" and {len(twin_pairs)} twins" if twin_pairs else "")
           + f" in {seconds:.0f} s")
-    print(f"  events crossing 20%: {record['crossed']}")
+    print(f"  events crossing {LEVEL}: {record['crossed']}")
     for key in ("mean_lead", "mean_lead_measured"):
         if key in record:
             value = record[key]

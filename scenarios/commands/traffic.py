@@ -5,6 +5,7 @@ import tempfile
 import numpy as np
 
 from predictor.data.samples import load_scenes
+from scenarios.alarm import RULE
 from scenarios.commands.common import add_common_args, check_outputs, loop
 from scenarios.sweep import write_json
 from scenarios.traffic_risk import pairs_of, run_pairs
@@ -68,4 +69,4 @@ def _print_summary(summary: dict) -> None:
           f"speed off the grid)")
     for name, share in summary["false_alarm_share"].items():
         text = "n/a" if share is None else f"{100 * share:.1f}%"
-        print(f"  {name:<16} false alarms (P_col > 20%, no overlap within 2 s): {text}")
+        print(f"  {name:<16} false alarms ({RULE}, no overlap within 2 s): {text}")
