@@ -31,10 +31,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from predictor.constants import DT, HORIZON
-from predictor.propagation import trapezoid_coefficients
 from warpfrs.errors import InputError
 
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -79,6 +77,10 @@ class Settings:
 def position_normals(velocity, weights, mean, std, rho, k: int, dt: float = DT) -> tuple:
     """Displacement normals at step k (0-based) of one vehicle's prediction, per maneuver (M):
     means (M, 2) m relative to its position when predicted, covariances (M, 2, 2) m^2, weights (M,)."""
+    import torch
+
+    from predictor.propagation import trapezoid_coefficients
+
     c = trapezoid_coefficients(k + 1, dt, torch.float64).numpy()[k]    # (k + 1,) s^2
     loc = (k + 1) * dt * np.asarray(velocity, float) + np.einsum("i,ima->ma", c, mean[:k + 1])
     s = std[:k + 1]

@@ -31,7 +31,7 @@ import numpy as np
 
 from predictor.constants import FUTURE_EVERY, HISTORY
 from predictor.data.samples import Scene, features_at, frames_per_step
-from scenarios import execution
+from scenarios import beliefs, execution
 from scenarios.alarm import LEVEL, RULE, THRESHOLD, alarms
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
@@ -208,9 +208,11 @@ def time_chunks(time: np.ndarray, count: int, size: int):
 
 
 def assess(selection: Selection, predictor, engine, names=("predicted", "markov"), collision: str = "product",
-           keep_frs: bool = False, progress: bool = False) -> Assessment:
+           keep_frs: bool = False, progress: bool = False, confidence=None) -> Assessment:
     """P_k and P_col of every neighbour-time of ``selection`` on ``engine`` for the approaches
-    ``names``; ``keep_frs`` keeps the predicted approach's position marginals (when it runs)."""
+    ``names``; ``keep_frs`` keeps the predicted approach's position marginals (when it runs);
+    ``confidence`` (a ``predictor.confidence.Settings``) weights the predicted mixtures by each
+    neighbour's belief, kept over the assessment times (``scenarios.beliefs.online``)."""
     from tqdm import tqdm
 
     scene, ego = selection.scene, selection.scene.tracks[selection.ego]
@@ -223,7 +225,9 @@ def assess(selection: Selection, predictor, engine, names=("predicted", "markov"
     boxes = [Vehicle(t.length, t.width) for t in tracks]
     ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
     plan = ego.position[selection.ego_index[rows[:, 0], None] + ahead] - origin[:, None]   # (N, K, 2)
-    runner = Approaches(engine, names, collision, batch=BATCH, steps=STEPS, ego=Vehicle(ego.length, ego.width))
+    runner = Approaches(engine, names, collision, batch=BATCH, steps=STEPS, ego=Vehicle(ego.length, ego.width),
+                        modes=3 * (confidence.size if confidence else 1))
+    tracker = beliefs.tracker(confidence)
     keep = keep_frs and "predicted" in names
     p_step = {name: np.zeros((len(rows), STEPS)) for name in names}
     frs = np.zeros((len(rows), STEPS + 1, engine.grid.x.n, engine.grid.y.n), np.float32) if keep else None
@@ -231,6 +235,8 @@ def assess(selection: Selection, predictor, engine, names=("predicted", "markov"
     for part, done in time_chunks(rows[:, 0], len(selection.times), BATCH):
         if part.stop > part.start:
             prediction = predictor.predict(predictor_inputs(scene, rows[part])) if "predicted" in names else None
+            if tracker is not None and prediction is not None:
+                prediction = beliefs.online(tracker, scene, predictor, rows[part], prediction)
             scored = runner.assess(prediction, np.arange(part.stop - part.start), states[part], accels[part],
                                    plan[part, None], boxes[part], keep_frs=keep)
             for name, (p, marginals) in scored.items():
@@ -336,28 +342,31 @@ def egos(scenes, specs, start: float = -np.inf, stop: float = np.inf) -> list:
 
 
 def evaluate(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str,
-             keep_frs: bool = False, progress: bool = False) -> Assessment:
+             confidence=None, keep_frs: bool = False, progress: bool = False) -> Assessment:
     """``assess`` of the ego ``ego`` (REC:ID) with this process's recordings of ``folders``, predictor
     and engine of ``models`` (a ``scenarios.risk_loop.Models``), each built once per process."""
     selection = select(execution.scenes(folders), ego, start, stop)
     predictor = models.load_predictor() if "predicted" in names else None
-    return assess(selection, predictor, models.engine(), names, collision, keep_frs=keep_frs, progress=progress)
+    return assess(selection, predictor, models.engine(), names, collision, keep_frs=keep_frs, progress=progress,
+                  confidence=confidence)
 
 
-def unit(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str) -> dict:
+def unit(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str,
+         confidence=None) -> dict:
     """An assess unit (``scenarios.execution``): the ``record`` of one (recording, ego)."""
-    return record(evaluate(models, folders, ego, start, stop, names, collision))
+    return record(evaluate(models, folders, ego, start, stop, names, collision, confidence))
 
 
 def units(scenes, chosen: list, folders: tuple, models, start: float, stop: float, names: tuple,
-          collision: str) -> list:
+          collision: str, confidence=None) -> list:
     """A ``unit`` per (scene number, track number) of ``chosen`` (``egos``) of the recordings ``scenes``
     read from ``folders`` (absolute paths, as every worker reads them)."""
     out = []
     for s, k in chosen:
         rec, vid = scenes[s].recording.id, scenes[s].tracks[k].id
         out.append(execution.Unit(f"rec{rec:02d}_ego{vid}", unit,
-                                  (models, tuple(folders), f"{rec}:{vid}", start, stop, tuple(names), collision)))
+                                  (models, tuple(folders), f"{rec}:{vid}", start, stop, tuple(names), collision,
+                                   confidence)))
     return out
 
 

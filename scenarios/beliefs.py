@@ -6,7 +6,7 @@ tracker would have built it while the vehicle was in view: the predictions made 
 t - 2.0, t - 1.6, .. t - 0.4 s (those with 2 s of recorded history), each observed and remembered
 in time order. `confident` then feeds the vehicle-times at t (observe, remember) and returns the
 belief-weighted mixtures. The calibration warms every vehicle-time up on its own tracker key (a
-fresh belief each); the assessment loop keeps one tracker over its times.
+fresh belief each); the assessment loop keeps one tracker over its times (`online`).
 """
 import numpy as np
 
@@ -52,3 +52,26 @@ def confident(tracker, scenes, keys, vehicles, prediction):
     under `keys`) -> (`Prediction` with S x M components per step, beliefs (B, S))."""
     times, positions, velocities = zip(*(state(scenes[s], k, i) for s, k, i in vehicles))
     return tracker.step(keys, times, np.array(positions), np.array(velocities), prediction)
+
+
+def tracker(confidence):
+    """A `predictor.confidence.Tracker` of the settings `confidence`, None for None (off)."""
+    if confidence is None:
+        return None
+    from predictor.confidence import Tracker
+
+    return Tracker(confidence)
+
+
+def online(tracker, scene, predictor, rows, prediction):
+    """The belief-weighted `prediction` of the neighbour-times `rows` ((time number, track, index),
+    in time order) of one carriageway `scene`, each track a key of `tracker`: a track seen for the
+    first time is warmed up on its recorded past first."""
+    vehicles = [(0, int(k), int(i)) for _, k, i in rows]
+    keys = [k for _, k, _ in vehicles]
+    fresh = {}
+    for key, vehicle in zip(keys, vehicles):
+        if key not in tracker.beliefs:
+            fresh.setdefault(key, vehicle)
+    warm_up(tracker, [scene], predictor, list(fresh), list(fresh.values()))
+    return confident(tracker, [scene], keys, vehicles, prediction)[0]

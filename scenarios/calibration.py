@@ -125,9 +125,7 @@ def predict(scenes, predictor, rows: np.ndarray, confidence=None):
     prediction = predictor.predict(sample_arrays(scenes, rows, progress=False))
     if confidence is None:
         return prediction
-    from predictor.confidence import Tracker
-
-    tracker, keys, vehicles = Tracker(confidence), range(len(rows)), rows[:, :3].tolist()
+    tracker, keys, vehicles = beliefs.tracker(confidence), range(len(rows)), rows[:, :3].tolist()
     beliefs.warm_up(tracker, scenes, predictor, keys, vehicles)
     return beliefs.confident(tracker, scenes, keys, vehicles, prediction)[0]
 

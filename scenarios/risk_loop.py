@@ -9,7 +9,9 @@ state at t in its grid frame (anchored at its position at t, road-aligned: the i
 The Markov baseline (Althoff 2009) runs on the same engine, starting from the zero-acceleration
 input cell ("zero", his default) or from the cell of the measured acceleration ("measured").
 
-One engine call per approach and time; the predictor runs once for all times of an event.
+One engine call per approach and time; the predictor runs once for all times of an event. With
+confidence awareness (`predictor.confidence`) the other car's belief starts at the prior at the
+first assessment and is updated at each from its motion against the earlier predictions.
 """
 from dataclasses import dataclass, field
 
@@ -105,6 +107,7 @@ class LoopResult:
     frs: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
     calls: dict = field(default_factory=dict)
+    beliefs: np.ndarray = None   # (T, S) the other car's belief over the confidence scales, when on
 
     def frame_origin(self, index: int, step: int) -> np.ndarray:
         """Where the grid frame of assessment ``index`` is at FRS step ``step``: (2,) m, road frame."""
@@ -135,14 +138,29 @@ class RiskLoop:
         stop_above: skip an approach's later times once its P_col exceeded the threshold (sweeps
             need only the first crossing).
         progress: show a progress bar over an event's assessment times.
+        confidence: a `predictor.confidence.Settings` to weight the predicted mixtures by the
+            other car's belief (None: off).
     """
 
     def __init__(self, engine: Engine, predictor, approaches=("predicted", "markov"), collision: str = "product",
-                 keep_frs: bool = False, stop_above: bool = False, progress: bool = False):
+                 keep_frs: bool = False, stop_above: bool = False, progress: bool = False, confidence=None):
         self.engine, self.predictor, self.collision = engine, predictor, collision
         self.names = ("predicted",) + tuple(n for n in approaches if n != "predicted")
         self.keep_frs, self.stop_above, self.progress = keep_frs, stop_above, progress
-        self.approaches = Approaches(engine, self.names, collision, batch=1, steps=STEPS)
+        self.confidence = confidence
+        self.approaches = Approaches(engine, self.names, collision, batch=1, steps=STEPS,
+                                     modes=3 * (confidence.size if confidence else 1))
+
+    def predict(self, event, times):
+        """The predictions of the other car at ``times``; with confidence, belief-weighted (and the beliefs)."""
+        prediction = self.predictor.predict(features(event, times))
+        if self.confidence is None:
+            return prediction, None
+        from predictor.confidence import Tracker
+
+        other = event.other(times)
+        return Tracker(self.confidence).step(["other"] * len(times), times, other.position, other.velocity,
+                                             prediction)
 
     def run(self, event) -> LoopResult:
         from tqdm import tqdm
@@ -150,7 +168,7 @@ class RiskLoop:
         crash = event.crash_time()
         times = assessment_times(crash)
         check_speeds(event, times, self.engine.grid)
-        prediction = self.predictor.predict(features(event, times))
+        prediction, beliefs = self.predict(event, times)
         names = self.names
         result = LoopResult(times, crash, {n: np.full(len(times), np.nan) for n in names},
                             {n: np.full((len(times), STEPS), np.nan) for n in names}, prediction.probs,
@@ -171,6 +189,7 @@ class RiskLoop:
                 result.p_col[name][i] = combine(p_step[0, 0], self.collision)
                 if self.keep_frs:
                     result.frs[name][i] = frs[0]
+        result.beliefs = beliefs
         result.seconds = {n: self.approaches.seconds[n] - seconds[n] for n in names}
         result.calls = {n: self.approaches.calls[n] - calls[n] for n in names}
         return result

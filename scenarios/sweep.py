@@ -123,17 +123,19 @@ def loop_result(record: dict) -> LoopResult:
                       seconds=record["seconds"], calls=record["calls"])
 
 
-def unit(models, approaches: tuple, collision: str, stop_above: bool, events: tuple) -> dict:
+def unit(models, approaches: tuple, collision: str, stop_above: bool, events: tuple, confidence=None) -> dict:
     """A sweep unit: the ``run_record`` of each of ``events`` (a crash event and its twins) on this
-    process's risk loop (engine and predictor of ``models``, a ``scenarios.risk_loop.Models``)."""
-    loop = execution.memo(RiskLoop, models.engine(), models.load_predictor(), approaches, collision, False, stop_above)
+    process's risk loop (engine and predictor of ``models``, a ``scenarios.risk_loop.Models``;
+    ``confidence`` a ``predictor.confidence.Settings`` or None)."""
+    loop = execution.memo(RiskLoop, models.engine(), models.load_predictor(), approaches, collision, False, stop_above,
+                          False, confidence)
     return {"runs": [run_record(loop.run(event)) for event in events]}
 
 
-def units(events, twins, models, approaches: tuple, collision: str, stop_above: bool) -> list:
+def units(events, twins, models, approaches: tuple, collision: str, stop_above: bool, confidence=None) -> list:
     """A ``unit`` per event of ``events``, named by it, with its twins of ``twins`` (``twin_events``)."""
     return [execution.Unit(event.name, unit, (models, tuple(approaches), collision, stop_above,
-                                              (event, *(t for t in twins if t.crash == event))))
+                                              (event, *(t for t in twins if t.crash == event)), confidence))
             for event in events]
 
 

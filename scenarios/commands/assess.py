@@ -5,7 +5,15 @@ import numpy as np
 
 from scenarios import assess, execution
 from scenarios.approaches import parse_approaches
-from scenarios.commands.common import add_approaches, add_common_args, add_recording_grid, check_outputs, finish, models
+from scenarios.commands.common import (
+    add_approaches,
+    add_common_args,
+    add_recording_grid,
+    check_outputs,
+    confidence,
+    finish,
+    models,
+)
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
 from scenarios.sweep import write_json
@@ -61,7 +69,8 @@ def run(args) -> int:
     carriageways = sorted({s for s, _ in chosen})
     grid = select_grid(args.grid, np.concatenate([t.velocity for s in carriageways for t in scenes[s].tracks]))
     recipes = models(args, grid, options)
-    units = assess.units(scenes, chosen, folders, recipes, args.start, args.stop, approaches, args.collision)
+    beliefs = confidence(args)
+    units = assess.units(scenes, chosen, folders, recipes, args.start, args.stop, approaches, args.collision, beliefs)
     report = execution.Report({})
     result = None
     if drawn:
@@ -70,7 +79,7 @@ def run(args) -> int:
     else:
         config = {"command": "assess", "folders": folders, "from": args.start, "to": args.stop,
                   "approaches": approaches, "collision": args.collision, "grid": grid.as_dict(),
-                  "predictor": recipes.predictor}
+                  "predictor": recipes.predictor, "confidence": beliefs and beliefs.as_dict()}
         report = execution.run(units, config, options, "egos")
         records = list(report.results.values())
     output = _print_output(records, single=len(units) == 1)

@@ -6,7 +6,15 @@ import numpy as np
 
 from scenarios import calibration, execution, scores
 from scenarios.approaches import parse_approaches
-from scenarios.commands.common import add_approaches, add_common_args, add_recording_grid, check_outputs, finish, models
+from scenarios.commands.common import (
+    add_approaches,
+    add_common_args,
+    add_recording_grid,
+    check_outputs,
+    confidence,
+    finish,
+    models,
+)
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
 from scenarios.plots import reliability_figure
@@ -44,10 +52,11 @@ def run(args) -> int:
         scenes = execution.scenes(folders)
         grid = select_grid(args.grid, np.concatenate([t.velocity for s in scenes for t in s.tracks]))
         recipes = models(args, grid, options)
+        beliefs = confidence(args)
         units = calibration.units(folders, recipes, samples, ghosts, args.seed, args.lane_change_share, approaches,
-                                  args.collision)
+                                  args.collision, beliefs)
     settings = calibration.settings(samples, ghosts, args.seed, args.lane_change_share, args.collision, grid,
-                                    recipes.device)
+                                    recipes.device, beliefs)
     config = {"command": "calibrate", "folders": folders, **{k: v for k, v in settings.items() if k != "device"},
               "approaches": approaches, "predictor": recipes.predictor, "chunk": calibration.CHUNK}
     start = time.perf_counter()

@@ -9,6 +9,7 @@ from warpfrs.device import resolve_device
 from warpfrs.errors import InputError
 from warpfrs.outputs import check_output
 
+CONFIDENCE = "off"  # --confidence's default: the better calibrated on held-out data (docs/confidence.md)
 OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", "write the figure to OUT.png"),
            "rerun": (".rrd", "write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")}
 
@@ -21,6 +22,18 @@ def add_common_args(p, outputs=tuple(OUTPUTS)) -> None:
         p.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
     p.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
     p.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
+    p.add_argument("--confidence", choices=("on", "off"), default=CONFIDENCE,
+                   help="weight the predicted mixtures by each vehicle's belief over the predictor's spread, "
+                        f"updated from its observed motion (docs/confidence.md; default {CONFIDENCE})")
+
+
+def confidence(args):
+    """The `predictor.confidence.Settings` of --confidence on, None when off."""
+    if args.confidence != "on":
+        return None
+    from predictor.confidence import Settings
+
+    return Settings()
 
 
 def add_recording_grid(p) -> None:
@@ -64,7 +77,8 @@ def loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=Fal
     Markov baselines' starts ("zero", "measured")."""
     recipes = models(args, grid, execution.Options())
     return RiskLoop(recipes.engine(), recipes.load_predictor(), ["predicted", *markov_names(markov_inits)],
-                    collision=args.collision, keep_frs=keep_frs, stop_above=stop_above, progress=progress)
+                    collision=args.collision, keep_frs=keep_frs, stop_above=stop_above, progress=progress,
+                    confidence=confidence(args))
 
 
 def markov_names(markov_inits) -> tuple:

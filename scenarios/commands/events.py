@@ -4,7 +4,16 @@ from argparse import BooleanOptionalAction
 
 from scenarios import execution, sweep
 from scenarios.alarm import LEVEL, RULE
-from scenarios.commands.common import add_common_args, check_outputs, finish, loop, markov_names, models, write_rerun
+from scenarios.commands.common import (
+    add_common_args,
+    check_outputs,
+    confidence,
+    finish,
+    loop,
+    markov_names,
+    models,
+    write_rerun,
+)
 from scenarios.cutin import CutIn
 from scenarios.event_recording import check_event, write_event
 from scenarios.execution import add_arguments as add_execution_args
@@ -200,9 +209,11 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid, paper_lead=No
         recipes = models(args, grid, options)
         markov = markov_names(inits)
         stop_above = not twins
+        beliefs = confidence(args)
         config = {"command": "sweep", "title": title, "approaches": markov, "collision": args.collision,
-                  "stop_above": stop_above, "grid": recipes.grid.as_dict(), "predictor": recipes.predictor}
-        units = sweep.units(events, twins, recipes, markov, args.collision, stop_above)
+                  "stop_above": stop_above, "grid": recipes.grid.as_dict(), "predictor": recipes.predictor,
+                  "confidence": beliefs and beliefs.as_dict()}
+        units = sweep.units(events, twins, recipes, markov, args.collision, stop_above, beliefs)
         report = execution.run(units, config, options, "events")
         pairs, twin_pairs = sweep.unit_runs(units, report.results)
     seconds = time.perf_counter() - start
