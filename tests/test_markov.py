@@ -53,7 +53,8 @@ def test_priorities_act_by_their_ratios_only():
     base = {"ax": list(rng.uniform(0.2, 2, n_ax)), "ay": list(rng.uniform(0.2, 2, n_ay))}
     huge = {axis: [1e20 * v for v in values] for axis, values in base.items()}
     runs = [propagate(MarkovModel(accel=[0.5, 0.1], gamma=0.2, priority=prio), Initial(state=[0, 0, 28, 0.1]),
-                      np.array([[8.0, 0.0], [15.0, 0.0]]), steps=2, device="cpu") for prio in (base, huge)]
+                      np.array([[8.0, 0.0], [15.0, 0.0]]), steps=2, grid=Grid.paper(), device="cpu")
+            for prio in (base, huge)]
     assert np.all(np.isfinite(runs[1].p)) and runs[0].collision > 0
     np.testing.assert_allclose(runs[1].p, runs[0].p, atol=1e-7)
     assert runs[1].collision == pytest.approx(runs[0].collision, abs=1e-7)

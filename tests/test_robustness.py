@@ -208,7 +208,8 @@ BIG = 10 ** 400  # an integer too large for a float
 @pytest.mark.parametrize("case, words", [
     (edit("grid", {"x": [0, 999, 1], "y": [0, 999, 1], "vx": [8, 14, 0.5], "vy": [0, 999, 1]}),
      ("grid: 1000 x 1000 x 13 x 1000 = 13,000,000,000 states; at most 100,000,000",)),
-    ({**with_steps(10_000), "grid": None}, ("steps: 501,228 states x 30 inputs x 10000 steps", "at most 2e+10")),
+    ({**with_steps(10_000), "grid": Grid.paper().as_dict()},
+     ("steps: 501,228 states x 30 inputs x 10000 steps", "at most 2e+10")),
     (edit("inputs.ax", [-1e6, 1e6, 1]), ("inputs.ax: (hi - lo) / step = 2e+06 cells; at most 100,000 per axis",)),
     (edit("grid.x", [-1e308, 1e308, 1]), ("grid.x: (hi - lo) / step = inf cells",)),
     (edit("grid.y", [1e12, 1e12 + 2, 1]), ("grid.y: centres up to 1e+12", "float32")),

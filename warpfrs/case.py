@@ -57,7 +57,7 @@ class Case:
         if mapping not in MAPPINGS:
             raise InputError(f"mapping: unknown mapping {mapping!r}; expected one of {', '.join(MAPPINGS)}")
         dt = number(data.get("dt", 0.4), "dt", positive=True)
-        grid = Grid.paper() if data.get("grid") is None else Grid.parse(data["grid"])
+        grid = Grid.moving() if data.get("grid") is None else Grid.parse(data["grid"])
         inputs = Inputs.paper() if data.get("inputs") is None else Inputs.parse(data["inputs"])
         dt = check_dt(grid, inputs, dt)
         constraints = Constraints.parse(data["constraints"]) if "constraints" in data else Constraints()

@@ -60,7 +60,9 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
         initial: the distribution at time t.
         ego_positions: (K, 2) planned ego centres at steps 1..K in the grid frame (m).
         steps: K; defaults to the model's number of steps (required for the Markov model).
-        grid, inputs, constraints: default to the paper's.
+        grid: defaults to the moving grid (`Grid.moving()`, every command's default); `Grid.paper()`
+            is the paper's, fixed on the road.
+        inputs, constraints: default to the paper's.
         vehicle, ego: the two boxes (default 4 m x 2 m).
         device: "cpu", "cuda", "cuda:N" or "auto" (`warpfrs.device.resolve_device`).
         kernel: "scatter" (atomic adds) or "gather" (deterministic).
@@ -70,7 +72,7 @@ def propagate(model, initial: Initial, ego_positions, *, steps: int = None, grid
     """
     check_mode(collision)
     if engine is None:
-        engine = Engine(grid or Grid.paper(), inputs or Inputs.paper(), constraints or Constraints(),
+        engine = Engine(grid or Grid.moving(), inputs or Inputs.paper(), constraints or Constraints(),
                         dt, mapping, device)
     steps = _check_steps(model, steps)
     ego_positions = check_plan(ego_positions, steps)
