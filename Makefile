@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 VENV_STAMP := .venv/.installed
 
-.PHONY: demo test lint bench dataset clean-venv
+.PHONY: demo look test lint bench dataset clean-venv
 
 $(VENV_STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
@@ -14,6 +14,11 @@ $(VENV_STAMP): pyproject.toml
 demo: $(VENV_STAMP)
 	mkdir -p out
 	.venv/bin/warpfrs cutin --device cpu --plot out/cutin.png --rerun out/cutin.rrd
+
+# Screenshots of every kind of Rerun recording in the real viewer (headless; Linux without a GPU:
+# apt-get install mesa-vulkan-drivers), to out/look/KIND.png.
+look: $(VENV_STAMP)
+	$(PY) -m scenarios.look
 
 test: lint
 	$(PY) -m pytest -q

@@ -36,7 +36,7 @@ from scenarios.alarm import LEVEL, RULE, THRESHOLD, alarms
 from scenarios.approaches import Approaches
 from scenarios.grids import on_grid
 from scenarios.plots import DPI, LABELS
-from scenarios.risk_loop import DT, EVERY, STEPS
+from scenarios.risk_loop import EVERY, STEPS
 from scenarios.traffic_risk import REACH_X
 from warpfrs import Grid
 from warpfrs.collision import Vehicle, combine, half_extents
@@ -438,71 +438,3 @@ def figure(path: str, a: Assessment):
     fig.savefig(path, dpi=DPI)
     return fig
 
-
-def write_rerun(path: str, a: Assessment) -> None:
-    """Write a Rerun recording of ``a``: lanes, every vehicle's box, the ego's plan, per neighbour the
-    predicted FRS heatmaps (``scenarios.rerun_log``'s placement) and P_col per approach.
-
-    Entity tree under ``recording_{NN}_ego_{ID}``: ``world/lanes``, ``world/vehicles`` (the ego
-    blue, assessed neighbours in their figure colour, the others grey), ``world/ego_plan``;
-    ``vehicle_{id}/frs`` (transform) and ``vehicle_{id}/frs/predicted/step_{k}`` while vehicle id
-    is assessed (cleared when it is not), ``vehicle_{id}/p_col/{approach}``, ``p_col/threshold``.
-    Timeline ``t``: the recording time (s)."""
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    from scenarios import rerun_log
-
-    sel, ego = a.selection, a.ego
-    scene = sel.scene
-    drift = a.drift
-    root = f"recording_{ego.recording:02d}_ego_{ego.id}"
-    ids = list(dict.fromkeys(a.neighbour.tolist()))
-    tint = {vid: colour(n) for n, vid in enumerate(ids)}
-    roads = rrb.Spatial2DView(origin=root, contents=[f"{root}/world/**"] +
-                              [f"{root}/vehicle_{vid}/frs/predicted/step_{STEPS}" for vid in ids],
-                              name=f"{LABELS['predicted']}: FRS at t + {STEPS * DT:.1f} s of each neighbour")
-    plots = [rrb.TimeSeriesView(origin=root, name=f"P_col, {LABELS[name]}", axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
-                                contents=[f"{root}/vehicle_{vid}/p_col/{name}" for vid in ids]
-                                + [f"{root}/p_col/threshold"]) for name in a.names]
-    rec = rerun_log.open_recording(path, rrb.Blueprint(rrb.Vertical(roads, *plots)))
-    x = ego.position[sel.ego_index, 0]
-    rerun_log.log_lanes(rec, root, scene.bounds, (float(x.min()) - 40.0, float(x.max()) + 100.0))
-    rerun_log.log_series_names(rec, root, ())
-    rerun_log.log_threshold(rec, root, sel.times)
-    for vid in ids:
-        for name in a.names:
-            rec.log(f"{root}/vehicle_{vid}/p_col/{name}", rr.SeriesLines(names=f"vehicle {vid}", colors=tint[vid]),
-                    static=True)
-    vmax = max(1e-6, float(a.frs[:, 1:].max())) if a.frs is not None and len(a.frs) else 1e-6
-    everyone = np.arange(len(scene.tracks))
-    row_ids, previous = a.neighbour, set()
-    plan_sizes = np.tile((ego.length, ego.width), (STEPS, 1))
-    ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
-    for n, t in enumerate(sel.times):
-        rec.set_time("t", duration=float(t))
-        i = sel.ego_index[n]
-        here = scene.positions(everyone, np.array([ego.frame[i]]))[:, 0]       # (tracks, 2), NaN: absent
-        seen = np.flatnonzero(np.isfinite(here[:, 0]))
-        vids = [scene.tracks[k].id for k in seen]
-        rows = np.flatnonzero(a.rows[:, 0] == n)
-        rec.log(f"{root}/world/vehicles", rr.Boxes2D(
-            centers=here[seen], sizes=[(scene.tracks[k].length, scene.tracks[k].width) for k in seen],
-            colors=[rerun_log.COLOURS["ego"] if k == sel.ego else tint.get(v, (150, 150, 150))
-                    for k, v in zip(seen, vids)], labels=[str(v) for v in vids]))
-        rec.log(f"{root}/world/ego_plan", rr.Boxes2D(centers=ego.position[i + ahead], sizes=plan_sizes,
-                                                     colors=rerun_log.COLOURS["ego_plan"], radii=0.04,
-                                                     labels=rerun_log.PLAN_LABELS))
-        current = set(row_ids[rows].tolist())
-        for vid in previous - current:
-            rec.log(f"{root}/vehicle_{vid}/frs", rr.Clear(recursive=True))
-        for r in rows:
-            name = f"{root}/vehicle_{row_ids[r]}"
-            if a.frs is not None:
-                rerun_log.log_grid_frame(rec, name, a.grid, a.origin[r])
-                rerun_log.log_reach_sets(rec, name, "predicted", a.frs[r], vmax, a.grid, drift[r])
-            for approach in a.names:
-                rerun_log.log_collision_probability(rec, name, approach, a.p_col[approach][r])
-        previous = current
-    rec.flush()
-    rec.disconnect()

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 from fake_predictor import RecordingPredictor
+from rerun_rows import at_times, inside, read_rows, road_views, view_frame_points
 
 from predictor.data.highd_format import LOWER
 from predictor.data.highd_writer import CarriagewayTracks, layout_markings, write_recording
@@ -12,6 +13,7 @@ from predictor.data.samples import candidates, load_scenes, sample_arrays
 from scenarios import assess, risk_loop
 from scenarios.cutin import CutIn
 from scenarios.event_recording import EVENT_INFO, FRAME_RATE, LEAD, event_frames, event_tracks, write_event
+from scenarios.rerun_assess import write_assessment
 from warpfrs import Axis, Grid
 from warpfrs.cli import main
 
@@ -208,16 +210,34 @@ def test_outputs_of_the_cutin(cutin, tmp_path):
     fig = assess.figure(str(tmp_path / "a.png"), result)
     assert len(fig.axes) == 2 and "ego vehicle 1" in fig.texts[0].get_text()
     assert fig.axes[0].get_lines()[0].get_label() == "vehicle 2"
-    assess.write_rerun(str(tmp_path / "a.rrd"), result)
+    write_assessment(str(tmp_path / "a.rrd"), result)
     reader = rr.chunk.RrdReader(str(tmp_path / "a.rrd"))
     rows = {}
     for chunk in reader.stream().to_chunks():
         rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
     root = "/recording_01_ego_1"
-    assert rows[f"{root}/world/vehicles"] == rows[f"{root}/world/ego_plan"] == 34
+    assert rows[f"{root}/world/assessed"] == rows[f"{root}/world/ego_plan"] == rows[f"{root}/view"] == 34
     # per assessed time the step's shift (its moving frame at t + K dt) and its image
     assert rows[f"{root}/vehicle_2/frs/predicted/step_{K}"] == 2 * 24 and rows[f"{root}/world/lanes"] == 1
     assert rows[f"{root}/vehicle_2/p_col/markov"] == 24 + 1           # and the static series name
+
+
+def test_the_road_view_holds_the_ego_its_plan_and_the_neighbours_assessed(cutin, tmp_path):
+    """At every time the neighbour assessed then is highlighted with its P_col, and the road view's
+    default framing holds it, the ego and its plan."""
+    result = cutin[3]
+    path = str(tmp_path / "a.rrd")
+    write_assessment(path, result)
+    rows, root = read_rows(path), "/recording_01_ego_1"
+    (view,) = road_views(path).values()
+    x_range, y_range = view[2], view[3]
+    labels = at_times(rows[f"{root}/world/assessed"], "Boxes2D:labels")
+    for n, t in enumerate(np.round(result.selection.times, 6)):
+        assessed = np.flatnonzero(result.rows[:, 0] == n)
+        expect = [f"2: {result.p_col['predicted'][r]:.0%}" for r in assessed]
+        assert labels.get(t, []) == expect
+        for path in ("world/ego", "world/ego_plan") + (("world/assessed",) if len(assessed) else ()):
+            assert inside(view_frame_points(rows, root, path, t), x_range, y_range), (path, t)
 
 
 def test_assess_command_end_to_end(cutin, tmp_path, capsys):

@@ -4,12 +4,14 @@ import re
 import numpy as np
 import pytest
 from fake_predictor import RecordingPredictor
+from rerun_rows import at_times, image_of, inside, read_rows, road_views, seconds, view_frame_points
 
-from scenarios import risk_loop, sweep
+from scenarios import rerun_log, risk_loop, sweep
 from scenarios.cutin import CutIn
 from warpfrs import Axis, Grid
 
 K = risk_loop.STEPS
+PLAN_LABELS = ["t+0.4", "t+0.8", "t+1.2", "t+1.6", "t+2.0"]
 # x reaches 2 s ahead at 28 m/s; the y cells are not symmetric about 0, so no row maps onto itself
 # when flipped.
 GRID = Grid(Axis(-2.0, 70.0, 4.0, "grid.x"), Axis(-4.0, 5.0, 1.0, "grid.y"),
@@ -32,73 +34,52 @@ def recording(pairs, tmp_path_factory):
     return str(path)
 
 
-def seconds(stamp) -> float:
-    """A value of the duration timeline ``t`` in s."""
-    return stamp.total_seconds() if hasattr(stamp, "total_seconds") else stamp * 1e-9
-
-
-def read_rows(path: str, blueprint: bool = False) -> dict:
-    """Entity path -> rows ({column: value}, "static": bool) of the recording (or its blueprint)."""
-    import rerun as rr
-
-    reader = rr.chunk.RrdReader(path)
-    out = {}
-    for chunk in reader.stream(store=reader.blueprints()[0] if blueprint else None).to_chunks():
-        columns = chunk.to_record_batch().to_pydict()
-        for values in zip(*columns.values()):
-            out.setdefault(chunk.entity_path, []).append(dict(zip(columns, values), static=chunk.is_static))
-    return out
-
-
-def at_times(rows: list, column: str) -> dict:
-    """Assessment time (s, rounded to 1e-6) -> the batch of ``column`` logged then."""
-    return {round(seconds(r["t"]), 6): r[column] for r in rows if not r["static"] and r.get(column)}
-
-
 def test_rerun_recording_reads_back(pairs, recording):
     import rerun as rr
 
-    entities, times, depth_ranges = set(), {}, set()
+    entities, times, ranges = set(), {}, []
     for chunk in rr.chunk.RrdReader(recording).stream().to_chunks():
         entities.add(chunk.entity_path)
         batch = chunk.to_record_batch()
         if "t" in batch.schema.names:
             times.setdefault(chunk.entity_path, set()).update(batch.column("t").to_pylist())
-        if "DepthImage:depth_range" in batch.schema.names:
-            depth_ranges.update(tuple(r) for row in batch.column("DepthImage:depth_range").to_pylist()
-                                for r in row or [])
+        if "colour_range" in batch.schema.names:
+            ranges += [tuple(r) for r in batch.column("colour_range").to_pylist()]
     for event, result in pairs:
         root = f"/{event.name}"
-        expect = {f"{root}/world/ego", f"{root}/world/other", f"{root}/world/lanes", f"{root}/p_col/threshold"}
+        expect = {f"{root}/world/ego", f"{root}/world/other", f"{root}/world/lanes", f"{root}/p_col/threshold",
+                  f"{root}/view", f"{root}/colour_range"}
         expect |= {f"{root}/p_col/{a}" for a in result.p_col}
         expect |= {f"{root}/frs/{a}/step_{k}" for a in result.p_col for k in range(1, 6)}
         assert expect <= entities
         stamps = sorted(seconds(t) for t in times[f"{root}/p_col/predicted"])
         assert np.allclose(stamps, result.times)
-    assert len(depth_ranges) == 1       # one colour range for the whole recording
+    vmax = rerun_log.colour_range([r for _, r in pairs])
+    assert len(ranges) == len(pairs) and ranges == [pytest.approx((rerun_log.FLOOR, vmax))] * len(pairs)
 
 
 def test_heatmaps_sit_on_their_cells_under_the_boxes(pairs, recording):
     rows = read_rows(recording)
     corner = np.array([GRID.x.lo - GRID.x.step / 2, GRID.y.lo - GRID.y.step / 2])
+    vmax = rerun_log.colour_range([r for _, r in pairs])
     for event, result in pairs:
         translation = {t: v[0] for t, v in at_times(rows[f"/{event.name}/frs"], "Transform3D:translation").items()}
         scale = {t: v[0] for t, v in at_times(rows[f"/{event.name}/frs"], "Transform3D:scale").items()}
         for approach in result.frs:
-            image_rows = rows[f"/{event.name}/frs/{approach}/step_{K}"]
-            buffers, formats = at_times(image_rows, "DepthImage:buffer"), at_times(image_rows, "DepthImage:format")
+            images = {round(seconds(r["t"]), 6): image_of(r) for r in rows[f"/{event.name}/frs/{approach}/step_{K}"]
+                      if r.get("Image:buffer")}
             for i, t in enumerate(np.round(result.times, 6)):
                 assert np.allclose(translation[t], [*(result.origin[i] + corner), 0.0], atol=1e-4)
                 assert np.allclose(scale[t], [GRID.x.step, GRID.y.step, 1.0])
                 if not np.isfinite(result.p_col[approach][i]):
                     continue
-                assert (formats[t][0]["height"], formats[t][0]["width"]) == (GRID.y.n, GRID.x.n)
-                image = np.frombuffer(bytes(buffers[t][0]), np.float32).reshape(GRID.y.n, GRID.x.n)
-                assert np.array_equal(image, result.frs[approach][i, K].T)     # rows: y ascending, not flipped
+                frs = result.frs[approach][i, K]
+                assert images[t].shape == (GRID.y.n, GRID.x.n, 4)
+                # rows: y ascending, not flipped; the recording's one colour scale
+                assert np.array_equal(images[t], rerun_log.heat_rgba(frs.T, vmax))
                 # pixel (col, row) spans [col, col + 1] x [row, row + 1] before the transform
-                row, col = np.unravel_index(np.argmax(image), image.shape)
-                hot = np.array(translation[t][:2]) + (np.array([col, row]) + 0.5) * scale[t][:2]
-                ix, iy = np.unravel_index(np.argmax(result.frs[approach][i, K]), (GRID.x.n, GRID.y.n))
+                ix, iy = np.unravel_index(np.argmax(frs), frs.shape)
+                hot = np.array(translation[t][:2]) + (np.array([ix, iy]) + 0.5) * scale[t][:2]
                 assert np.allclose(hot, result.origin[i] + (GRID.x.centres[ix], GRID.y.centres[iy]), atol=1e-4)
                 if approach == "predicted":       # the likeliest cell overlaps the other car at t + 2 s
                     gap = np.abs(hot - event.other(t + K * risk_loop.DT).position[0])
@@ -114,8 +95,8 @@ def test_ego_plan_lanes_and_threshold(pairs, recording):
         assert len(centres) == len(result.times)
         for i, t in enumerate(np.round(result.times, 6)):
             assert np.allclose(centres[t], risk_loop.ego_plan(event, t) + result.origin[i], atol=1e-4)
-            assert labels[t] == ["t+0.4", "t+0.8", "t+1.2", "t+1.6", "t+2.0"]
         assert [r["static"] for r in rows[f"{root}/world/lanes"]] == [True]
+        assert labels[round(float(result.times[0]), 6)] == PLAN_LABELS     # 12 m apart: every label is clear
         threshold = rows[f"{root}/p_col/threshold"]
         style = [r for r in threshold if r["static"]]
         assert len(style) == 1 and style[0]["SeriesLines:names"] == ["20% threshold"]
@@ -131,7 +112,7 @@ def test_blueprint_opens_on_road_views_and_the_plot(pairs, recording):
     for event, result in pairs:
         root = f"/{event.name}"
         roads = [p for p, v in views.items() if v["ViewBlueprint:class_identifier"] == ["2D"]
-                 and v["ViewBlueprint:space_origin"] == [root]]
+                 and v["ViewBlueprint:space_origin"] == [f"{root}/view"]]
         shown = {q for p in roads for q in queries[f"{p}/ViewContents"]}
         assert {f"{root}/frs/{a}/step_{K}" for a in result.frs} <= shown and f"{root}/world/**" in shown
         assert len(roads) == len(result.frs)
@@ -198,15 +179,93 @@ def test_heatmaps_of_a_moving_grid_follow_its_frame(tmp_path):
     frame = {t: v[0] for t, v in at_times(rows[f"/{event.name}/frs"], "Transform3D:translation").items()}
     step_rows = rows[f"/{event.name}/frs/predicted/step_{K}"]
     shift = {t: v[0] for t, v in at_times(step_rows, "Transform3D:translation").items()}
-    buffers = at_times(step_rows, "DepthImage:buffer")
+    images = {round(seconds(r["t"]), 6): image_of(r) for r in step_rows if r.get("Image:buffer")}
+    vmax = rerun_log.colour_range([result])
     for i, t in enumerate(np.round(result.times, 6)):
         expected = result.drift[i] * K * risk_loop.DT / (grid.x.step, grid.y.step)
         assert np.allclose(shift[t][:2], expected, atol=1e-5)
-        image = np.frombuffer(bytes(buffers[t][0]), np.float32).reshape(grid.y.n, grid.x.n)
-        row, col = np.unravel_index(np.argmax(image), image.shape)
-        hot = np.array(frame[t][:2]) + (np.array([col, row]) + np.array(shift[t][:2]) + 0.5) * (grid.x.step,
-                                                                                                grid.y.step)
-        ix, iy = np.unravel_index(np.argmax(result.frs["predicted"][i, K]), (grid.x.n, grid.y.n))
+        frs = result.frs["predicted"][i, K]
+        assert np.array_equal(images[t], rerun_log.heat_rgba(frs.T, vmax))
+        ix, iy = np.unravel_index(np.argmax(frs), frs.shape)
+        hot = np.array(frame[t][:2]) + (np.array([ix, iy]) + np.array(shift[t][:2]) + 0.5) * (grid.x.step,
+                                                                                              grid.y.step)
         assert np.allclose(hot, result.frame_origin(i, K) + (grid.x.centres[ix], grid.y.centres[iy]), atol=1e-4)
         gap = np.abs(hot - event.other(t + K * risk_loop.DT).position[0])
         assert np.all(gap < (np.array([event.length, event.width]) + (grid.x.step, grid.y.step)) / 2)
+
+
+def test_heatmap_colours_are_clear_at_zero_and_rise_with_probability(rng):
+    p = np.concatenate([[0.0, rerun_log.FLOOR, 0.3], rng.uniform(0.0, 0.3, 200) ** 3])
+    rgba = rerun_log.heat_rgba(p, 0.3)
+    clear = p <= rerun_log.FLOOR
+    assert clear[:2].all() and clear[3:].any() and (~clear).sum() > 50
+    assert np.all(rgba[clear, 3] == 0) and np.all(rgba[~clear, 3] >= round(0.4 * 255))
+    order = np.argsort(p[~clear])
+    assert np.all(np.diff(rgba[~clear, 3][order].astype(int)) >= 0)          # opacity rises with p
+    assert rgba[2, 3] == round(0.9 * 255) and np.array_equal(rerun_log.heat_rgba(p, 0.3), rgba)
+
+
+def test_road_views_open_on_the_road_the_cars_the_plan_and_the_reach_set(pairs, recording):
+    """Each road view follows the ego with y up, and its default framing holds the road's full
+    width and, at every t, both cars, the plan and the shown FRS cells above the floor."""
+    rows = read_rows(recording)
+    views = road_views(recording)
+    vmax = rerun_log.colour_range([r for _, r in pairs])
+    assert len(views) == sum(len(r.frs) for _, r in pairs)
+    assert all(rerun_log.scale_text(vmax) in v[0] for v in views.values())    # the one colour scale, stated
+    for event, result in pairs:
+        root = f"/{event.name}"
+        lanes = np.array(rows[f"{root}/world/lanes"][0]["LineStrips2D:strips"], dtype=float)
+        for approach in result.frs:
+            (_, _, x_range, y_range), = [v for v in views.values() if f"{root}/frs/{approach}/step_{K}" in v[1]]
+            assert inside(np.stack([np.zeros_like(lanes[:, 0, 1]), -lanes[:, 0, 1]], 1), x_range, y_range)
+            frs_move = at_times(rows[f"{root}/frs"], "Transform3D:translation")
+            step = rows[f"{root}/frs/{approach}/step_{K}"]
+            shifts = at_times(step, "Transform3D:translation")
+            images = {round(seconds(r["t"]), 6): image_of(r) for r in step if r.get("Image:buffer")}
+            shown = 0
+            for t in np.round(result.times, 6):
+                x_ego = at_times(rows[f"{root}/view"], "Transform3D:translation")[t][0][0]
+                assert x_ego == pytest.approx(event.ego(t).position[0, 0], abs=1e-4)
+                for path in ("world/ego", "world/other", "world/ego_plan"):
+                    assert inside(view_frame_points(rows, root, path, t), x_range, y_range), (path, t)
+                if t in images:
+                    iy, ix = np.nonzero(images[t][..., 3])
+                    corner = np.array(frs_move[t][0][:2]) + np.array(shifts[t][0][:2]) * (GRID.x.step, GRID.y.step)
+                    for dx, dy in ((0, 0), (1, 1)):
+                        cells = corner + np.stack([ix + dx, iy + dy], 1) * (GRID.x.step, GRID.y.step)
+                        assert inside((cells - (x_ego, 0.0)) * (1, -1), x_range, y_range), (approach, t)
+                    shown += len(ix)
+            assert shown > 0
+
+
+def test_candidates_are_coloured_by_risk(tmp_path):
+    import rerun as rr
+
+    path = str(tmp_path / "c.rrd")
+    rec = rr.RecordingStream("test")
+    rec.save(path)
+    plans = np.cumsum(np.full((3, K, 2), (8.0, 0.5)), axis=1)
+    rerun_log.log_candidates(rec, "ev", plans, [0.0, risk_loop.THRESHOLD, 1.0], chosen=0)
+    rec.flush()
+    rec.disconnect()
+    rows = read_rows(path)
+    colours = rows["/ev/world/candidates"][0]["LineStrips2D:colors"]
+    rgb = [((c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255) for c in colours]
+    assert rgb == [(40, 190, 80), (235, 200, 40), (225, 40, 40)]           # green, yellow at 20 %, red
+    chosen = rows["/ev/world/chosen"][0]
+    assert chosen["LineStrips2D:labels"] == ["chosen: risk 0%"] and chosen["LineStrips2D:colors"] == colours[:1]
+    assert np.allclose(chosen["LineStrips2D:strips"][0], plans[0])
+
+
+def test_plan_labels_keep_clear_of_each_other_and_the_cars():
+    """At 5 m/s the plan's boxes are 2 m apart: the labels kept are LABEL_GAP apart, the last first."""
+    plan = np.stack([2.0 * np.arange(1, K + 1), np.zeros(K)], 1)
+    cars = np.array([[0.0, 0.0], [9.0, 0.2], [4.0, 3.5]])
+    labels = rerun_log.spaced_labels(plan, PLAN_LABELS, cars)
+    kept = [i for i, label in enumerate(labels) if label]
+    assert labels == ["", "t+0.8", "", "", ""]              # t+1.6 and t+2.0 sit on the car at 9 m
+    anchors = np.concatenate([cars, plan[kept]])
+    for a in range(len(anchors)):
+        for b in range(a + 1, len(anchors)):
+            assert np.any(np.abs(anchors[a] - anchors[b]) >= rerun_log.LABEL_GAP)

@@ -83,9 +83,15 @@ def run(args) -> int:
         report = execution.run(units, config, options, "egos")
         records = list(report.results.values())
     output = _print_output(records, single=len(units) == 1)
+
+    def recording(path):
+        from scenarios.rerun_assess import write_assessment
+
+        write_assessment(path, result)
+
     return finish(report, "assess", options.out, [(args.json, lambda path: write_json(path, output)),
                                                   (args.plot, lambda path: assess.figure(path, result)),
-                                                  (args.rerun, lambda path: assess.write_rerun(path, result))])
+                                                  (args.rerun, recording)])
 
 
 def _print_output(records: list, single: bool):
