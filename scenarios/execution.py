@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from warpfrs.errors import InputError
+from warpfrs.outputs import check_parent
 
 RETRIES = 2          # extra tries of a unit that raised, and worker deaths a unit may survive (--workers)
 CONNECT_TIMEOUT = 10  # s to reach a --cluster scheduler
@@ -176,8 +177,8 @@ class Options:
             raise InputError("--resume: needs --out DIR (the folder of the run to resume)")
         if out is not None and os.path.exists(out) and not os.path.isdir(out):
             raise InputError(f"--out {out}: exists and is not a folder")
-        if out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(out))):
-            raise InputError(f"--out {out}: its parent folder does not exist")
+        if out is not None:
+            check_parent(out, "--out")
         return cls(workers, cluster, out, bool(resume), progress)
 
     @property

@@ -133,3 +133,20 @@ def test_missing_case_file_exits_2(tmp_path):
     run = cli("propagate", str(tmp_path / "nope.json"), "-o", str(tmp_path / "o.npz"))
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
     assert "nope.json" in run.stderr
+
+
+def test_missing_output_folders_are_made_but_not_through_a_file(tmp_path):
+    case = str(write_case(tmp_path, CASE))
+    nested = tmp_path / "runs" / "a" / "out.npz"
+    run = cli("propagate", case, "-o", str(nested), "--device", "cpu")
+    assert run.returncode == 0, run.stderr
+    assert np.load(nested)["p"].shape == (K + 1, 17, 7, 13, 9)
+    assert sorted(p.name for p in nested.parent.iterdir()) == ["out.npz"]   # no temporary file left
+    (tmp_path / "file.npz").write_bytes(b"kept")
+    run = cli("propagate", case, "-o", str(tmp_path / "file.npz" / "b" / "out.npz"), "--device", "cpu")
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
+    assert f"{tmp_path / 'file.npz'} is not a folder" in run.stderr
+    assert (tmp_path / "file.npz").read_bytes() == b"kept"
+    # a refused case leaves no folder behind: folders are made when the output is written
+    run = cli("propagate", str(tmp_path / "nope.json"), "-o", str(tmp_path / "later" / "o.npz"))
+    assert run.returncode == 2 and not (tmp_path / "later").exists()

@@ -1,12 +1,17 @@
 """Writing what a command produces without destroying what the user had.
 
 Every command that writes a file goes through `check_output` (before any work: the path is a new
-file or a regular file that is none of the inputs, in an existing folder, with the expected
-extension) and `atomic_write` (the bytes go to a hidden file beside the target, which replaces
-the target only once complete; on any failure, a signal included, nothing is left behind; an
-existing target keeps its permissions). Like `np.save` and git, a replaced file is never a
+file or a regular file that is none of the inputs, with the expected extension, in a folder that
+exists or can be made: `check_parent`) and `atomic_write` (the bytes go to a hidden file beside
+the target, which replaces the target only once complete; on any failure, a signal included,
+nothing is left behind; an existing target keeps its permissions). Like `np.save` and git, a replaced file is never a
 partial one. A folder of several files (a set of recordings) is written the same way, whole or
 not at all (`atomic_folder`).
+
+**Missing folders are made, as `mkdir -p` would** (`-o rec/s1` in a fresh checkout makes `rec`),
+when the output is written, so a run refused or failed before it leaves no empty folder behind.
+Refused: a path through an existing file (`-o out.json/x.json`), which is a typo, not a folder to
+make.
 """
 import contextlib
 import os
@@ -21,16 +26,14 @@ from warpfrs.errors import InputError
 def check_output(path: str, flag: str, suffix: str = None, inputs=()) -> str:
     """`path` if a command may write there, else InputError naming `flag` (e.g. "-o", "--json").
 
-    Refused: a folder that does not exist, a suffix other than `suffix`, an existing path that
-    is not a regular file (a folder, a FIFO, a device, a symlink), and a path that is one of
-    `inputs` (files or folders the command reads)."""
+    Refused: a folder that cannot be made (`check_parent`), a suffix other than `suffix`, an
+    existing path that is not a regular file (a folder, a FIFO, a device, a symlink), and a path
+    that is one of `inputs` (files or folders the command reads)."""
     if not isinstance(path, str) or not path:
         raise InputError(f"{flag}: expected a file name")
     if suffix is not None and not path.endswith(suffix):
         raise InputError(f"{flag} {path}: expected a {suffix} file")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(f"{flag}: folder {folder} does not exist")
+    check_parent(path, flag)
     if os.path.islink(path):
         raise InputError(f"{flag} {path}: is a symbolic link; name the file itself")
     if os.path.exists(path) and not os.path.isfile(path):
@@ -41,13 +44,32 @@ def check_output(path: str, flag: str, suffix: str = None, inputs=()) -> str:
     return path
 
 
+def check_parent(path: str, flag: str) -> str:
+    """The folder of `path`, existing or to be made with its missing parents (`make_parent`);
+    InputError naming `flag` when the nearest existing part of it is not a folder."""
+    folder = os.path.dirname(os.path.abspath(path))
+    existing = folder
+    while not os.path.lexists(existing):
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        raise InputError(f"{flag} {path}: {existing} is not a folder")
+    return folder
+
+
+def make_parent(path: str) -> str:
+    """The folder of `path`, made with its missing parents (the rule of `check_parent`)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    return folder
+
+
 @contextlib.contextmanager
 def atomic_write(path: str, mode: str = "wb"):
     """Open a hidden temporary file beside `path` for writing; on success it replaces `path`
     (keeping an existing file's permissions), on failure or SIGTERM it is removed.
 
     Yields the open file object."""
-    folder = os.path.dirname(os.path.abspath(path))
+    folder = make_parent(path)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".part")
     previous = _terminate_as_interrupt()
     try:
@@ -74,7 +96,7 @@ def atomic_folder(path: str, carry=lambda name: False):
 
     Yields the temporary folder's path. Two renames replace an existing folder: between them
     (microseconds) `path` is absent, its old content in a hidden `.NAME.*.old` beside it."""
-    parent, name = os.path.split(os.path.abspath(path))
+    parent, name = make_parent(path), os.path.basename(os.path.abspath(path))
     tmp = tempfile.mkdtemp(dir=parent, prefix=f".{name}.", suffix=".part")
     previous = _terminate_as_interrupt()
     try:

@@ -34,7 +34,7 @@ import numpy as np
 
 from predictor.data.highd_format import RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, UPPER, file_names
 from warpfrs.errors import InputError
-from warpfrs.outputs import atomic_write
+from warpfrs.outputs import atomic_write, check_parent
 
 TOP = 8.0     # m, image y of the first upper marking
 MEDIAN = 2.0  # m between the two carriageways' inner markings
@@ -231,19 +231,18 @@ def _write_rows(path: str, columns, rows) -> None:
 
 def check_folder(folder: str, overwrite: bool = False, flag: str = "-o",
                  remedy: str = "--overwrite replaces them") -> list:
-    """Check, before any work, that a new set of recordings may go into ``folder``: a new folder in
-    an existing one, an empty folder, or with ``overwrite`` any folder, never a symbolic link (the
-    recordings would land elsewhere than named); InputError naming ``flag``
-    otherwise (``remedy`` says what to do), since a data set of two runs mixed is worse than none.
+    """Check, before any work, that a new set of recordings may go into ``folder``: a new folder (its
+    missing parents made with it, ``warpfrs.outputs.check_parent``), an empty folder, or with
+    ``overwrite`` any folder, never a symbolic link (the recordings would land elsewhere than
+    named); InputError naming ``flag`` otherwise (``remedy`` says what to do), since a data set of
+    two runs mixed is worse than none.
     Returns the recording files already there, recordingMeta files first (removing them in this
     order never leaves a listed but incomplete recording; ``remove_others``)."""
-    parent = os.path.dirname(os.path.abspath(folder))
     if os.path.islink(os.path.normpath(folder)):
         raise InputError(f"{flag} {folder}: is a symbolic link; name the folder itself")
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise InputError(f"{flag} {folder}: exists and is not a folder")
-    if not os.path.isdir(parent):
-        raise InputError(f"{flag}: folder {parent} does not exist")
+    check_parent(folder, flag)
     entries = sorted(os.listdir(folder)) if os.path.isdir(folder) else []
     held = [n for n in entries if re.fullmatch(r"\d+_(tracks|tracksMeta|recordingMeta)\.csv", n)]
     if entries and not overwrite:
