@@ -156,20 +156,26 @@ def select(scenes, ego: str, start: float = -np.inf, stop: float = np.inf) -> Se
     and its neighbours at each; InputError when it has no such time."""
     s, k = find_ego(scenes, ego)
     scene = scenes[s]
-    track = scene.tracks[k]
-    back = (HISTORY - 1) * frames_per_step(scene.recording)
     index = assessment_index(scene, k, start, stop)
     check_times(scene, k, index, start, stop)
-    rows = []
-    for n, i in enumerate(index):
-        frame, here = track.frame[i], track.position[i]
-        for j in scene.others_at(frame, k, here[0]):
-            other, m = scene.tracks[j], frame - scene.first_frame[j]
-            if (m >= back and abs(other.position[m, 0] - here[0]) < REACH_X
-                    and abs(int(other.lane[m]) - int(track.lane[i])) <= LANES_ASIDE):
-                rows.append((n, j, m))
-    return Selection(scene, k, track.frame[index] / scene.recording.frame_rate, index,
+    rows = [(n, j, m) for n, i in enumerate(index) for j, m in neighbours(scene, k, i)]
+    return Selection(scene, k, scene.tracks[k].frame[index] / scene.recording.frame_rate, index,
                      np.array(rows, dtype=np.int64).reshape(-1, 3))
+
+
+def neighbours(scene: Scene, k: int, i: int) -> list:
+    """(track number, index in its track) of the neighbours (``REACH``) of track ``k`` of ``scene`` at its
+    index ``i``."""
+    track = scene.tracks[k]
+    back = (HISTORY - 1) * frames_per_step(scene.recording)
+    frame, here = track.frame[i], track.position[i]
+    found = []
+    for j in scene.others_at(frame, k, here[0]):
+        other, m = scene.tracks[j], frame - scene.first_frame[j]
+        if (m >= back and abs(other.position[m, 0] - here[0]) < REACH_X
+                and abs(int(other.lane[m]) - int(track.lane[i])) <= LANES_ASIDE):
+            found.append((j, m))
+    return found
 
 
 def predictor_inputs(scene: Scene, rows: np.ndarray) -> dict:
@@ -208,11 +214,13 @@ def time_chunks(time: np.ndarray, count: int, size: int):
 
 
 def assess(selection: Selection, predictor, engine, names=("predicted", "markov"), collision: str = "product",
-           keep_frs: bool = False, progress: bool = False, confidence=None) -> Assessment:
+           keep_frs: bool = False, progress: bool = False, confidence=None, runner: Approaches = None) -> Assessment:
     """P_k and P_col of every neighbour-time of ``selection`` on ``engine`` for the approaches
     ``names``; ``keep_frs`` keeps the predicted approach's position marginals (when it runs);
     ``confidence`` (a ``predictor.confidence.Settings``) weights the predicted mixtures by each
-    neighbour's belief, kept over the assessment times (``scenarios.beliefs.online``)."""
+    neighbour's belief, kept over the assessment times (``scenarios.beliefs.online``). ``runner``: the
+    ``Approaches`` of ``names`` on ``engine`` with ``collision``, K = ``STEPS``, the ego's box and the
+    modes ``confidence`` needs, kept by a caller that assesses one ego many times (default: built here)."""
     from tqdm import tqdm
 
     scene, ego = selection.scene, selection.scene.tracks[selection.ego]
@@ -225,8 +233,8 @@ def assess(selection: Selection, predictor, engine, names=("predicted", "markov"
     boxes = [Vehicle(t.length, t.width) for t in tracks]
     ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
     plan = ego.position[selection.ego_index[rows[:, 0], None] + ahead] - origin[:, None]   # (N, K, 2)
-    runner = Approaches(engine, names, collision, batch=BATCH, steps=STEPS, ego=Vehicle(ego.length, ego.width),
-                        modes=3 * (confidence.size if confidence else 1))
+    runner = runner or Approaches(engine, names, collision, batch=BATCH, steps=STEPS,
+                                  ego=Vehicle(ego.length, ego.width), modes=3 * (confidence.size if confidence else 1))
     tracker = beliefs.tracker(confidence)
     keep = keep_frs and "predicted" in names
     p_step = {name: np.zeros((len(rows), STEPS)) for name in names}

@@ -49,7 +49,7 @@ def _box(ax, centre, event, colour, dashed, label=None):
                            ls="--" if dashed else "-", label=label))
 
 
-def _edges(axis, offset: float) -> np.ndarray:
+def cell_edges(axis, offset: float) -> np.ndarray:
     """Cell edges (n + 1,) m of a grid axis shifted by the grid frame's ``offset`` (m)."""
     return offset + axis.lo - axis.step / 2 + axis.step * np.arange(axis.n + 1)
 
@@ -60,7 +60,7 @@ def road_window(event, result, grid, approaches, index: int, step: int) -> tuple
     t = result.times[index]
     xs = [getattr(event, who)(when).position[0, 0] + side * event.length / 2
           for who in ("ego", "other") for when in (t, t + step * DT) for side in (-1, 1)]
-    x_edges = _edges(grid.x, result.frame_origin(index, step)[0])
+    x_edges = cell_edges(grid.x, result.frame_origin(index, step)[0])
     for name in approaches:
         cells = np.flatnonzero((result.frs[name][index, step] > MIN_SHOWN).any(axis=1))
         if len(cells):
@@ -75,7 +75,7 @@ def draw_frs(ax, event, result, grid, approach: str, index: int, step: int, vmax
     future = t + step * DT
     ox, oy = result.frame_origin(index, step)
     shown = np.ma.masked_less_equal(100 * result.frs[approach][index, step].T, 100 * MIN_SHOWN)   # (ny, nx) %
-    mesh = ax.pcolormesh(_edges(grid.x, ox), _edges(grid.y, oy), shown, cmap="Greys", vmin=0.0, vmax=vmax,
+    mesh = ax.pcolormesh(cell_edges(grid.x, ox), cell_edges(grid.y, oy), shown, cmap="Greys", vmin=0.0, vmax=vmax,
                          shading="flat")
     for who, then in (("ego", "plan"), ("other", "actual")):
         motion = getattr(event, who)

@@ -156,15 +156,8 @@ def write_recording(out_dir: str, recording: int, carriageways, upper_marks, low
 
     Returns the recordingMeta values.
     """
-    parts = []
-    for cw in carriageways:
-        cols, key, nb = carriageway_columns(cw, upper_marks, lower_marks)
-        parts.append((cw, cols, key, nb))
-    firsts = []
-    for cw, cols, key, _ in parts:
-        for k in np.unique(key):
-            firsts.append((int(cols["frame"][key == k][0]), cw.direction, int(k)))
-    ids = {(d, k): i + 1 for i, (_, d, k) in enumerate(sorted(firsts))}
+    parts = [(cw, *carriageway_columns(cw, upper_marks, lower_marks)) for cw in carriageways]
+    ids = vehicle_ids(carriageways)
     tables, meta_rows = [], []
     for cw, cols, key, nb in parts:
         vid = np.array([ids[(cw.direction, k)] for k in key], dtype=np.int64)
@@ -199,6 +192,14 @@ def write_recording(out_dir: str, recording: int, carriageways, upper_marks, low
            "lowerLaneMarkings": ";".join(f"{m:.2f}" for m in lower_marks)}
     _write_rows(names[2], RECORDING_META_COLUMNS, [[rec[c] for c in RECORDING_META_COLUMNS]])
     return rec
+
+
+def vehicle_ids(carriageways) -> dict:
+    """(direction, vehicle key) -> the vehicle's id in the recording ``write_recording`` writes from
+    ``carriageways``: 1.. in order of first appearance, the upper carriageway first on a tie."""
+    firsts = sorted((int(cw.frame[cw.vehicle == k].min()), cw.direction, int(k))
+                    for cw in carriageways for k in np.unique(cw.vehicle))
+    return {(d, k): i + 1 for i, (_, d, k) in enumerate(firsts)}
 
 
 def _tracks_meta(table, cw: CarriagewayTracks, key) -> list[list]:

@@ -80,7 +80,7 @@ def _shape(shape) -> tuple:
     if hasattr(shape, "radius"):  # a circle (its occupancy's polygon has half the radius)
         return 2.0 * shape.radius, 2.0 * shape.radius, np.zeros(2)
     if hasattr(shape, "length") and hasattr(shape, "width"):
-        return float(shape.length), float(shape.width), np.array([-shape.origin_x_shift, 0.0])
+        return float(shape.length), float(shape.width), np.array([-getattr(shape, "origin_x_shift", 0.0), 0.0])
     if hasattr(shape, "vertices"):
         v = np.asarray(shape.vertices, dtype=float)
         lo, hi = v.min(axis=0), v.max(axis=0)
