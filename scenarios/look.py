@@ -45,7 +45,7 @@ class Kind:
 KINDS = (Kind("cutin", ("cutin",)),
          Kind("rearend", ("rearend",)),
          Kind("sweep", ("sweep", "--no-twins")),
-         Kind("assess", ("assess", "--recording", "data/ngsim-us101/test", "--ego", "7:24")))
+         Kind("assess", ("assess", "--recording", "data/ngsim-us101/test", "--ego", "20:29")))
 
 
 def alarm_time(path: str):

@@ -7,9 +7,10 @@ Entity tree under ``recording_{NN}_ego_{ID}``: ``view`` (the road view follows t
 first approach's P_col), ``world/vehicles`` (every other vehicle of the carriageway, grey, its id),
 ``world/ego_plan`` (thin, labels where clear of the vehicles' labels); ``vehicle_{id}/frs``
 (transform) and ``vehicle_{id}/frs/predicted/step_{k}`` while vehicle id is assessed (cleared when
-it is not), ``vehicle_{id}/p_col/{approach}``, ``p_col/threshold``. Timeline ``t``: the recording
-time (s). The road view's visual bounds hold the road's width and, at every t, the ego, its plan,
-the neighbours assessed and their FRS cells at t + K dt above ``rerun_log.FLOOR``.
+it is not), ``vehicle_{id}/p_col/{approach}``, ``p_col/threshold``, ``colour_range`` (static, the
+one colour scale of the heatmaps). Timeline ``t``: the recording time (s). The road view's visual
+bounds hold the road's width and, at every t, the ego, its plan, the neighbours assessed and their
+FRS cells at t + K dt above ``rerun_log.FLOOR``.
 """
 import numpy as np
 import rerun as rr
@@ -48,15 +49,18 @@ def extents(a) -> list:
 
 
 def layout(a, root: str, ids: list, vmax: float) -> rrb.Blueprint:
-    """The road view over the P_col plots, one per approach."""
+    """The road view over the P_col plots, one per approach (legends on top: P_col on real traffic
+    is mostly low)."""
     bounds = rerun_log.view_bounds(extents(a), (a.selection.scene.bounds[0], a.selection.scene.bounds[-1]))
     road = rerun_log.road_view(root, [f"{root}/world/**"] + [f"{root}/vehicle_{vid}/frs/predicted/step_{STEPS}"
                                                             for vid in ids],
                                f"{LABELS['predicted']}: FRS at t + {STEPS * DT:.1f} s of each neighbour assessed "
                                f"({rerun_log.scale_text(vmax)})", bounds)
     plots = [rrb.TimeSeriesView(origin=root, name=f"P_col, {LABELS[name]}", axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
+                                plot_legend=rrb.PlotLegend("LeftTop"),
                                 contents=[f"{root}/vehicle_{vid}/p_col/{name}" for vid in ids]
-                                + [f"{root}/p_col/threshold"]) for name in a.names]
+                                + [f"{root}/p_col/threshold"])
+             for name in a.names]
     return rrb.Blueprint(rrb.Vertical(road, *plots, row_shares=[2.4] + [1.0] * len(plots)), *rerun_log.panels())
 
 
@@ -98,30 +102,29 @@ def write_assessment(path: str, a) -> None:
     ids = list(dict.fromkeys(a.neighbour.tolist()))
     tint = {vid: colour(n) for n, vid in enumerate(ids)}
     vmax = max(1e-6, float(a.frs[:, 1:].max())) if a.frs is not None and len(a.frs) else 1e-6
-    rec = rerun_log.open_recording(path, layout(a, root, ids, vmax))
-    x = ego.position[sel.ego_index, 0]
-    rerun_log.log_lanes(rec, root, sel.scene.bounds, (float(x.min()) - 80.0, float(x.max()) + 140.0))
-    rerun_log.log_series_names(rec, root, ())
-    rerun_log.log_threshold(rec, root, sel.times)
-    for vid in ids:
-        for name in a.names:
-            rec.log(f"{root}/vehicle_{vid}/p_col/{name}", rr.SeriesLines(names=f"vehicle {vid}", colors=tint[vid]),
-                    static=True)
-    drift, row_ids, previous = a.drift, a.neighbour, set()
-    for n, t in enumerate(sel.times):
-        rec.set_time("t", duration=float(t))
-        rerun_log.log_view_frame(rec, root, ego.position[sel.ego_index[n], 0])
-        rows = log_time(rec, a, root, n, tint)
-        current = set(row_ids[rows].tolist())
-        for vid in previous - current:
-            rec.log(f"{root}/vehicle_{vid}/frs", rr.Clear(recursive=True))
-        for r in rows:
-            name = f"{root}/vehicle_{row_ids[r]}"
-            if a.frs is not None:
-                rerun_log.log_grid_frame(rec, name, a.grid, a.origin[r])
-                rerun_log.log_reach_sets(rec, name, "predicted", a.frs[r], vmax, a.grid, drift[r])
-            for approach in a.names:
-                rerun_log.log_collision_probability(rec, name, approach, a.p_col[approach][r])
-        previous = current
-    rec.flush()
-    rec.disconnect()
+    with rerun_log.recording(path, layout(a, root, ids, vmax)) as rec:
+        x = ego.position[sel.ego_index, 0]
+        rerun_log.log_lanes(rec, root, sel.scene.bounds, (float(x.min()) - 80.0, float(x.max()) + 140.0))
+        rerun_log.log_series_names(rec, root, ())
+        rerun_log.log_threshold(rec, root, sel.times)
+        rerun_log.log_colour_range(rec, root, vmax)
+        for vid in ids:
+            for name in a.names:
+                rec.log(f"{root}/vehicle_{vid}/p_col/{name}", rr.SeriesLines(names=f"vehicle {vid}", colors=tint[vid]),
+                        static=True)
+        drift, row_ids, previous = a.drift, a.neighbour, set()
+        for n, t in enumerate(sel.times):
+            rec.set_time("t", duration=float(t))
+            rerun_log.log_view_frame(rec, root, ego.position[sel.ego_index[n], 0])
+            rows = log_time(rec, a, root, n, tint)
+            current = set(row_ids[rows].tolist())
+            for vid in previous - current:
+                rec.log(f"{root}/vehicle_{vid}/frs", rr.Clear(recursive=True))
+            for r in rows:
+                name = f"{root}/vehicle_{row_ids[r]}"
+                if a.frs is not None:
+                    rerun_log.log_grid_frame(rec, name, a.grid, a.origin[r])
+                    rerun_log.log_reach_sets(rec, name, "predicted", a.frs[r], vmax, a.grid, drift[r])
+                for approach in a.names:
+                    rerun_log.log_collision_probability(rec, name, approach, a.p_col[approach][r])
+            previous = current

@@ -37,14 +37,18 @@ Entity tree per event (``{event}`` is the event's name, e.g. ``cutin_v31_d3``), 
 Timeline ``t``: the assessment time (s, a duration), set once per assessment. The blueprint, sent
 as the recording's active and default one, has a tab per event: a road view per approach (lanes,
 boxes, plan and that approach's FRS at t + K dt, the colour scale in its name) above the P_col
-plot; the side panels collapsed. Rerun is imported here and in ``scenarios.rerun_assess`` only.
+plot; the side panels collapsed. Rerun is imported here, in ``scenarios.rerun_assess`` and in
+``scenarios.look`` only.
 """
+from contextlib import contextmanager
+
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
 from scenarios.plots import LABELS
 from scenarios.risk_loop import DT, STEPS, THRESHOLD, ego_plan
+from warpfrs.outputs import atomic_write
 
 FLOOR = 1e-3          # cell probability below which a heatmap is clear
 COLORMAP = "viridis"  # of the heatmaps, on a log scale from FLOOR to the recording's vmax
@@ -156,13 +160,21 @@ def blueprint(pairs, grid, vmax: float) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Tabs(*tabs), *panels())
 
 
-def open_recording(path: str, layout: rrb.Blueprint) -> rr.RecordingStream:
-    """A recording stream that writes to ``path`` (no viewer), ``layout`` its active and default
-    blueprint (so that it replaces a layout the viewer kept from an earlier recording)."""
+@contextmanager
+def recording(path: str, layout: rrb.Blueprint):
+    """A recording stream (no viewer) whose data replaces ``path`` when the block ends
+    (``warpfrs.outputs.atomic_write``: nothing is left behind on failure); ``layout`` is its
+    active and default blueprint, so that it replaces a layout the viewer kept from an earlier
+    recording."""
     rec = rr.RecordingStream("warpfrs")
-    rec.save(path)
+    stream = rec.binary_stream()
     rec.send_blueprint(layout, make_active=True, make_default=True)
-    return rec
+    try:
+        with atomic_write(path) as fh:
+            yield rec
+            fh.write(stream.read(flush=True) or b"")
+    finally:
+        rec.disconnect()
 
 
 def colour_range(results) -> float:
@@ -292,8 +304,6 @@ def write_recording(path: str, pairs, grid) -> None:
     """Write the (event, LoopResult) ``pairs`` run on ``grid`` to ``path``, one colour range for all."""
     pairs = list(pairs)
     vmax = colour_range([r for _, r in pairs])
-    rec = open_recording(path, blueprint(pairs, grid, vmax))
-    for event, result in pairs:
-        log_run(rec, event, result, grid, vmax)
-    rec.flush()
-    rec.disconnect()
+    with recording(path, blueprint(pairs, grid, vmax)) as rec:
+        for event, result in pairs:
+            log_run(rec, event, result, grid, vmax)

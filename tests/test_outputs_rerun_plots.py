@@ -269,3 +269,15 @@ def test_plan_labels_keep_clear_of_each_other_and_the_cars():
     for a in range(len(anchors)):
         for b in range(a + 1, len(anchors)):
             assert np.any(np.abs(anchors[a] - anchors[b]) >= rerun_log.LABEL_GAP)
+
+
+def test_look_opens_on_the_first_alarm(pairs, recording):
+    """`python -m scenarios.look` pauses the viewer at the recording's first alarm of any approach."""
+    from scenarios.look import alarm_time, parse
+
+    firsts = [r.t20(a) for _, r in pairs for a in r.p_col if r.t20(a) is not None]
+    assert firsts and alarm_time(recording) == pytest.approx(min(firsts))
+    assert [k.name for k in parse(["--kinds", "assess,cutin"]).kinds] == ["assess", "cutin"]
+    with pytest.raises(SystemExit) as exit_:
+        parse(["--kinds", "cutin,nope"])
+    assert exit_.value.code == 2
