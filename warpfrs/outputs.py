@@ -10,8 +10,8 @@ not at all (`atomic_folder`).
 
 **Missing folders are made, as `mkdir -p` would** (`-o rec/s1` in a fresh checkout makes `rec`),
 when the output is written, so a run refused or failed before it leaves no empty folder behind.
-Refused: a path through an existing file (`-o out.json/x.json`), which is a typo, not a folder to
-make.
+Refused, as typos rather than folders to make: a path through an existing file
+(`-o out.json/x.json`), and a missing folder at the top of the file system (`/no/such/x.json`).
 """
 import contextlib
 import os
@@ -46,13 +46,16 @@ def check_output(path: str, flag: str, suffix: str = None, inputs=()) -> str:
 
 def check_parent(path: str, flag: str) -> str:
     """The folder of `path`, existing or to be made with its missing parents (`make_parent`);
-    InputError naming `flag` when the nearest existing part of it is not a folder."""
+    InputError naming `flag` when the nearest existing part of it is not a folder or is the root
+    of the file system (the module docstring)."""
     folder = os.path.dirname(os.path.abspath(path))
     existing = folder
     while not os.path.lexists(existing):
         existing = os.path.dirname(existing)
     if not os.path.isdir(existing):
         raise InputError(f"{flag} {path}: {existing} is not a folder")
+    if existing != folder and os.path.dirname(existing) == existing:
+        raise InputError(f"{flag}: folder {folder} does not exist, nor its first part under {existing}")
     return folder
 
 
