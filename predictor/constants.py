@@ -6,6 +6,8 @@
 - Neighbours: the `GRID_ROWS` x `GRID_COLS` grid of convolutional social pooling (Deo & Trivedi
   2018), cells `CELL` m long; columns are the left, own and right lane.
 - Maneuvers: `MANEUVERS`, a sample's label being the index (`KEEP`, `LEFT`, `RIGHT`).
+- The road: `FRAME_RATE`, highD's, of the simulated and the event recordings; `LANE_WIDTH`, the
+  lane of the simulated highway and of the scripted events.
 """
 HISTORY = 11          # points, t - 2.0 s .. t
 STEP = 0.2            # s between history points
@@ -17,4 +19,6 @@ GRID_COLS = 3         # left, own, right lane
 CELL = 4.572          # m, 15 ft
 MANEUVERS = ("keep", "left", "right")
 KEEP, LEFT, RIGHT = 0, 1, 2
+FRAME_RATE = 25       # Hz, highD's recordings, the simulation's step and the events' recordings
+LANE_WIDTH = 3.75     # m, a highway lane
 INTEGER_LIMIT = 2 ** 53  # float64 holds every integer up to here: larger ids and labels would change

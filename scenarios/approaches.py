@@ -24,6 +24,7 @@ from warpfrs.realtime import RealtimeFRS, RealtimeMarkov
 
 APPROACHES = ("predicted", "markov", "markov_measured")
 MARKOV_STARTS = {"markov": "zero", "markov_measured": "measured"}  # approach -> its initial input
+BATCH = 64  # vehicles (or ghosts) per real-time call
 
 
 def parse_approaches(text: str) -> tuple:
@@ -97,7 +98,7 @@ class Approaches:
             with confidence awareness, `predictor.confidence`).
     """
 
-    def __init__(self, engine, names=("predicted", "markov"), collision: str = "product", batch: int = 64,
+    def __init__(self, engine, names=("predicted", "markov"), collision: str = "product", batch: int = BATCH,
                  steps: int = 5, ego: Vehicle = None, modes: int = 3):
         self.engine, self.names, self.steps, self.ego = engine, tuple(names), steps, ego or Vehicle()
         self.collision = check_mode(collision)

@@ -33,7 +33,7 @@ from predictor.constants import FUTURE_EVERY, HISTORY
 from predictor.data.samples import Scene, features_at, frames_per_step
 from scenarios import beliefs, execution
 from scenarios.alarm import LEVEL, RULE, THRESHOLD, alarms
-from scenarios.approaches import Approaches
+from scenarios.approaches import BATCH, Approaches
 from scenarios.grids import on_grid
 from scenarios.plots import DPI, LABELS
 from scenarios.risk_loop import EVERY, STEPS
@@ -43,7 +43,6 @@ from warpfrs.collision import Vehicle, combine, half_extents
 from warpfrs.errors import InputError
 
 LANES_ASIDE = 1
-BATCH = 64   # neighbour-times per predictor and real-time call
 REACH = f"centres within {REACH_X:g} m along the road, at most {LANES_ASIDE} lane aside, 2 s of history"
 # tab10, one colour per neighbour in the figure and the Rerun recording (0..255 RGB)
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),

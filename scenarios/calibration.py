@@ -33,7 +33,7 @@ import numpy as np
 from predictor.constants import DT, FUTURE_EVERY, HORIZON, KEEP, MANEUVERS
 from predictor.data.samples import candidates, frames_per_step, sample_arrays
 from scenarios import beliefs, execution, scores
-from scenarios.approaches import Approaches
+from scenarios.approaches import BATCH, Approaches
 from scenarios.grids import on_grid
 from warpfrs.collision import Vehicle, combine, half_extents
 from warpfrs.errors import InputError
@@ -42,7 +42,6 @@ DX0 = (-14.0, 22.0)   # m, ghost centre ahead of the vehicle's at t
 DV = (-4.0, 4.0)      # m/s, ghost speed minus the vehicle's
 GHOST = Vehicle()     # the ghost's box
 CHUNK = 16            # vehicle-times per batch of FRS calls
-BATCH = 64            # FRS per real-time call in the first-hit mode (a FRS per ghost)
 
 
 @dataclass
@@ -114,7 +113,8 @@ def draw(scenes, samples: int, ghosts: int, seed: int, lane_change_share: float,
 
 def make_runner(engine, approaches: tuple, collision: str, confidence=None) -> Approaches:
     """The approaches of a calibration: the ghost's box, a batch of CHUNK vehicles (product) or BATCH
-    FRS, mixtures of S x 3 components with `confidence` (a `predictor.confidence.Settings`)."""
+    ghosts' FRS (first hit: an FRS per ghost), mixtures of S x 3 components with `confidence` (a
+    `predictor.confidence.Settings`)."""
     return Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST,
                       modes=3 * (confidence.size if confidence else 1))
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from predictor.constants import LANE_WIDTH
 from scenarios.event import Motion, check_parameters, constant_velocity, first_overlap, overlap_interval
 from warpfrs.errors import InputError
 
@@ -52,7 +53,7 @@ class CutIn:
     t_gap: float = 1.0
     t_start: float = 1.0       # the lateral acceleration starts
     t_cross: float = 4.8       # the other car's centre crosses the lane marking
-    lane_width: float = 3.75
+    lane_width: float = LANE_WIDTH
     length: float = 4.0
     width: float = 2.0
 

@@ -3,7 +3,7 @@
 The event's road frame (x along the road, y to the left from the right edge marking, m) is the
 road frame of the lower carriageway (drivingDirection 2) of recording 1: its three lanes are the
 event's ``bounds``, the upper carriageway has as many lanes of the same width and no vehicles.
-Frames are 25 Hz, frame f at event time t = f / 25 - 2 s, so that a recording's time
+Frames are at ``FRAME_RATE`` (25 Hz), frame f at event time t = f / 25 - 2 s, so that a recording's time
 (frame / frame rate) is the event time + 2 s: frame 0 is t = -2 s (the history of the first
 assessment at t = 0), the last frame the last assessment time + 2 s (its plan). Every frame holds
 both cars at their exact analytic positions, velocities and accelerations (``event.ego(t)``,
@@ -15,14 +15,13 @@ import os
 
 import numpy as np
 
-from predictor.constants import HISTORY, HORIZON, STEP
+from predictor.constants import FRAME_RATE, HISTORY, HORIZON, STEP
 from predictor.data.features import lane_of
 from predictor.data.highd_format import LOWER
 from predictor.data.highd_writer import CarriagewayTracks, check_folder, layout_markings, write_recording
 from scenarios.risk_loop import DT, assessment_times
 from warpfrs.errors import InputError
 
-FRAME_RATE = 25.0          # Hz
 RECORDING = 1              # the recording's number NN
 LEAD = (HISTORY - 1) * STEP  # s, recording time minus event time (the first assessment's history)
 EGO_ID = 1                 # vehicle ids by first appearance, ties by key: the ego (key 0) first

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from predictor.constants import HISTORY, STEP
+from predictor.constants import HISTORY, LANE_WIDTH, STEP
 from scenarios.event import Motion, check_parameters
 from warpfrs.errors import InputError
 
@@ -26,7 +26,7 @@ class RearEnd:
     gap: float = 25.0          # m, centre to centre, at t_brake
     decel: float = 6.0         # m/s^2, positive
     t_brake: float = 1.0
-    lane_width: float = 3.75
+    lane_width: float = LANE_WIDTH
     length: float = 4.0
     width: float = 2.0
 

@@ -7,12 +7,13 @@ import pytest
 from fake_predictor import RecordingPredictor
 from rerun_rows import at_times, inside, read_rows, road_views, view_frame_points
 
+from predictor.constants import FRAME_RATE
 from predictor.data.highd_format import LOWER
 from predictor.data.highd_writer import CarriagewayTracks, layout_markings, write_recording
 from predictor.data.samples import candidates, load_scenes, sample_arrays
 from scenarios import assess, risk_loop
 from scenarios.cutin import CutIn
-from scenarios.event_recording import EVENT_INFO, FRAME_RATE, LEAD, event_frames, event_tracks, write_event
+from scenarios.event_recording import EVENT_INFO, LEAD, event_frames, event_tracks, write_event
 from scenarios.rerun_assess import write_assessment
 from warpfrs import Axis, Grid
 from warpfrs.cli import main

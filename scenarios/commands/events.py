@@ -2,6 +2,7 @@
 import time
 from argparse import BooleanOptionalAction
 
+from predictor.constants import LANE_WIDTH
 from scenarios import execution, sweep
 from scenarios.alarm import LEVEL, RULE
 from scenarios.commands.common import (
@@ -38,7 +39,7 @@ def _cutin_parser(c) -> None:
     c.add_argument("--gap", type=float, default=15.0, help="centre-to-centre gap at t = 1 s, m (default 15)")
     c.add_argument("--t-cross", type=float, default=4.8,
                    help="time the other car's centre crosses the lane marking, s (default 4.8)")
-    c.add_argument("--lane-width", type=float, default=3.75, help="m (default 3.75)")
+    c.add_argument("--lane-width", type=float, default=LANE_WIDTH, help=f"m (default {LANE_WIDTH:g})")
     c.add_argument("--render", help="play the event in highway-env with P_col on the frames: OUT.gif "
                                     "or a folder for PNG frames")
     _write_recording_arg(c)

@@ -10,9 +10,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from predictor.constants import FRAME_RATE
 from predictor.data.highd_writer import check_folder, remove_others
 from predictor.data.simulation.highd_writer import write_recording
-from predictor.data.simulation.recording import FRAME_RATE, REGIMES, draw_layout, simulate
+from predictor.data.simulation.recording import REGIMES, draw_layout, simulate
 from warpfrs.errors import InputError
 from warpfrs.values import number
 

@@ -12,10 +12,11 @@ neighbours, gaps, ``laneId``, meta data) is ``highd_writer``'s.
 """
 import numpy as np
 
+from predictor.constants import FRAME_RATE, LANE_WIDTH
 from predictor.data.highd_format import LOWER, UPPER
 from predictor.data.highd_writer import CarriagewayTracks, layout_markings
 from predictor.data.highd_writer import write_recording as write_highd
-from predictor.data.simulation.recording import ENTRY, FRAME_RATE, LANE_WIDTH, SECTION
+from predictor.data.simulation.recording import ENTRY, SECTION
 
 SIM_INFO = {"locationId": 0, "speedLimit": -1, "month": "sim", "weekDay": "sim",
             "startTime": "00:00"}

@@ -17,14 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from predictor.constants import FRAME_RATE, LANE_WIDTH
 from predictor.data.simulation.traffic import CarriagewayConfig, CarriagewaySim, QueueHead
 
-FRAME_RATE = 25       # Hz, highD's, and the simulation's step
 SECTION = 420.0       # m of road in view
 ENTRY = 150.0         # m of road upstream of the section
 EXIT = 100.0          # m of road downstream of the section
 WARMUP = 40.0         # s simulated before the first recorded frame
-LANE_WIDTH = 3.75     # m
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from predictor.constants import LANE_WIDTH
 from predictor.data.simulation.road import FastRoad
 from predictor.data.simulation.vehicles import Driver, HighwayCar, HighwayTruck
 
@@ -54,7 +55,7 @@ class CarriagewayConfig:
     """One carriageway's geometry and demand (SI units)."""
 
     lanes: int = 3
-    lane_width: float = 3.75     # m
+    lane_width: float = LANE_WIDTH     # m
     length: float = 670.0        # m of simulated road
     flow: float = 3000.0         # vehicles per hour
     truck_share: float = 0.2
