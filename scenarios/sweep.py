@@ -144,7 +144,7 @@ def unit_runs(units: list, results: dict) -> tuple:
     pairs, twin_pairs = [], []
     for u in units:
         if u.key in results:
-            event, *twins = u.args[-1]
+            event, *twins = u.args[4]   # the events of ``unit``
             first, *rest = (loop_result(r) for r in results[u.key]["runs"])
             pairs.append((event, first))
             twin_pairs += list(zip(twins, rest))
