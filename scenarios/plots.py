@@ -235,3 +235,37 @@ def twins_figure(path: str, record: dict, title: str):
     ax.legend(fontsize=8, loc="best")
     fig.savefig(path, dpi=DPI)
     return fig
+
+
+GUARD_LABELS = {"none": "no system", "ttc": "TTC rule (AEB baseline)", **LABELS}
+GUARD_STYLES = {"none": "*", "ttc": "d-.", **STYLES}
+GUARD_COLOURS = {"none": "k", "ttc": "C3", **COLOURS}
+
+
+def guard_figure(path: str, systems: dict, title: str):
+    """Write crashes per 100 hazard episodes against false interventions per 100 km of hazard-free
+    driving of a guardian sweep (``warpfrs guard``: system -> rows) to the PNG ``path``, a curve
+    per system, a point per threshold (labelled with it). Returns the figure."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 5.5), layout="constrained")
+    ax = fig.subplots()
+    for name, rows in systems.items():
+        shown = sorted((r for r in rows if r["false_interventions_per_100km"] is not None),
+                       key=lambda r: (r["false_interventions_per_100km"], -r["crashes_per_100"]))
+        x = [r["false_interventions_per_100km"] for r in shown]
+        y = [r["crashes_per_100"] for r in shown]
+        ax.plot(x, y, GUARD_STYLES[name], color=GUARD_COLOURS[name], ms=6 if name != "none" else 12,
+                label=GUARD_LABELS[name])
+        for xi, yi, r in zip(x, y, shown):
+            if r["threshold"] is not None:
+                ax.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points", xytext=(5, 3), fontsize=7,
+                            color=GUARD_COLOURS[name])
+    ax.set_xlabel("false interventions per 100 km (hazard-free episodes)")
+    ax.set_ylabel("crashes per 100 hazard episodes")
+    ax.set_title(f"{title}\na point per threshold (TTC: s; P_col: its value); lower left is better", fontsize=10)
+    ax.set_ylim(bottom=0)
+    ax.set_xlim(left=0)
+    ax.legend(fontsize=8, loc="best")
+    fig.savefig(path, dpi=DPI)
+    return fig

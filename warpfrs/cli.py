@@ -27,6 +27,8 @@ COMMANDS = {
                   "is P_col a probability? ghost egos on recordings: Brier, ECE, reliability"),
     "assess": ("scenarios.commands.assess",
                "the risk loop on a recording: P_col of every neighbour of one recorded ego"),
+    "guard": ("scenarios.commands.guard",
+              "safety systems in closed loop: crashes against false interventions (none, TTC, Markov, predicted)"),
 }
 DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
 

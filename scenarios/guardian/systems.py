@@ -1,0 +1,177 @@
+"""The safety systems that supervise the nominal driver, each deciding every 0.2 s.
+
+- ``none``: never intervenes.
+- ``ttc``: the AEB baseline. Time-to-collision with the nearest vehicle ahead that is in the ego's
+  path (its box overlaps the ego's laterally) or merging (in an adjacent lane, moving toward the
+  ego's at more than ``MERGING_SPEED``): bumper gap / closing speed. Below the threshold (s) it
+  brakes at ``AEB_DECEL`` in its lane; at or above it hands back.
+- ``markov``, ``predicted``: P_col of the nominal plan (``candidates.nominal``) against every
+  vehicle whose FRS can reach a plan (``RiskGuardian.reachable``), per vehicle by the product rule
+  over the K steps and combined over the vehicles as 1 - prod_v (1 - P_col,v), on the zero-start
+  Markov baseline or the predictor's mixture (``scenarios.approaches``). At or above the
+  threshold it takes the lowest-risk plan of ``candidates.candidate_set`` (the gentlest, by
+  ``Maneuver.cost``, of those within ``TIE`` of the lowest risk); below it hands back.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios.guardian import candidates as plans
+from scenarios.guardian.episodes import LANE_WIDTH, LANES
+from scenarios.guardian.observe import to_road
+from warpfrs.collision import combine, half_extents
+
+AEB_DECEL = plans.HARDEST_BRAKE  # m/s^2, the TTC rule's braking
+MERGING_SPEED = 0.3              # m/s toward the ego's lane, what makes a car in the next lane a merging one
+TIE = 1e-3                       # risks this close to the lowest count as equal
+SYSTEMS = ("none", "ttc", "markov", "predicted")
+DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 1.5, 2.0, 3.0, 4.0),
+                      "markov": (0.05, 0.1, 0.2, 0.4, 0.6, 0.8), "predicted": (0.05, 0.1, 0.2, 0.4, 0.6, 0.8)}
+
+
+@dataclass
+class Decision:
+    """A system's decision at one time: ``maneuver`` to execute (None: the nominal driver drives),
+    ``value`` what it was decided on (TTC in s, or the nominal plan's risk), and for a risk-based
+    intervention the candidates' ``plans`` (G, K, 2) m in highway-env's frame, ``risks`` (G,) and
+    the ``chosen`` index."""
+
+    maneuver: plans.Maneuver = None
+    value: float = None
+    plans: np.ndarray = None
+    risks: np.ndarray = None
+    chosen: int = None
+
+
+class Unguarded:
+    """No system: the nominal driver alone."""
+
+    name = "none"
+
+    def measure(self, world, history):
+        return None
+
+    @staticmethod
+    def triggered(value, threshold) -> bool:
+        return False
+
+
+def time_to_collision(ego, others) -> float:
+    """The TTC rule's time-to-collision (s, inf when nothing ahead closes in; module docstring)."""
+    best = np.inf
+    for other in others:
+        dx, dy = other.position - ego.position
+        closing = ego.velocity[0] - other.velocity[0]
+        if dx <= 0 or closing <= 0:
+            continue
+        lateral_gap = abs(dy) - (ego.WIDTH + other.WIDTH) / 2
+        toward = -np.sign(dy) * other.velocity[1]
+        if lateral_gap < 0 or (abs(dy) < 1.5 * LANE_WIDTH and toward > MERGING_SPEED):
+            best = min(best, max(dx - (ego.LENGTH + other.LENGTH) / 2, 0.0) / closing)
+    return best
+
+
+class TTCRule:
+    """The AEB baseline: brakes while the TTC is below the threshold (s)."""
+
+    name = "ttc"
+
+    def measure(self, world, history) -> float:
+        return time_to_collision(world.ego, world.others)
+
+    @staticmethod
+    def triggered(value, threshold) -> bool:
+        return value < threshold
+
+    def act(self, world, history, value) -> Decision:
+        return Decision(plans.braking(world.ego, AEB_DECEL), value)
+
+
+def combined_risk(p_step: np.ndarray) -> np.ndarray:
+    """Risk per plan (G,) from P_k (G, V, K): 1 - prod_v (1 - P_col,v), P_col,v by the product rule."""
+    return 1.0 - np.prod(1.0 - combine(p_step, "product"), axis=-1)
+
+
+def choose(risks: np.ndarray, maneuvers: list, lane: int) -> int:
+    """The index of the gentlest plan among those within ``TIE`` of the lowest risk."""
+    near = np.flatnonzero(risks <= risks.min() + TIE)
+    return int(near[np.argmin([maneuvers[i].cost(lane) for i in near])])
+
+
+class RiskGuardian:
+    """A P_col-based guardian on ``approaches`` (a ``scenarios.approaches.Approaches``) running the
+    approach ``name`` ("predicted" or "markov"); ``predictor`` for the predicted one. It intervenes
+    while the nominal plan's risk is at or above the threshold."""
+
+    def __init__(self, name: str, approaches, predictor=None):
+        self.name, self.approaches, self.predictor = name, approaches, predictor
+        self.engine = approaches.engine
+
+    def reachable(self, history, index, road_plans: np.ndarray) -> list:
+        """The vehicles of ``index`` whose FRS can overlap a plan of ``road_plans`` (G, K, 2) (road
+        frame): the ego at some step within the grid's cells plus the boxes' half extents, as seen
+        from the vehicle's grid frame. The others' P_k are exactly 0. A vehicle whose velocity is
+        off the grid's axes is left out (none is on the grids the command offers)."""
+        grid, ego = self.engine.grid, self.approaches.ego
+        origins, velocities = history.now(index)
+        out = []
+        for i, origin, velocity in zip(index, origins, velocities):
+            if not (grid.vx.admissible(velocity[0]) and grid.vy.admissible(velocity[1])):
+                continue
+            seen = self.engine.frame_plans(road_plans - origin, grid.drift(velocity)[0])
+            hx, hy = half_extents(history.boxes[i], ego)
+            near = ((seen[..., 0] > grid.x.lo - hx) & (seen[..., 0] < grid.x.hi + hx)
+                    & (seen[..., 1] > grid.y.lo - hy) & (seen[..., 1] < grid.y.hi + hy))
+            if near.any():
+                out.append(i)
+        return out
+
+    def risks(self, history, road_plans: np.ndarray) -> np.ndarray:
+        """Combined risk (G,) of ``road_plans`` (G, K, 2) against the vehicles that can reach them."""
+        index = self.reachable(history, history.others, road_plans)
+        if not index:
+            return np.zeros(len(road_plans))
+        origins, velocities = history.now(index)
+        prediction = self.predictor.predict(history.features(index)) if self.name == "predicted" else None
+        states = np.concatenate([np.zeros((len(index), 2)), velocities], axis=1)
+        p_step = score(self.approaches, self.name, prediction, states, history.accelerations(index),
+                       [history.boxes[i] for i in index], origins, road_plans)
+        return combined_risk(p_step)
+
+    def measure(self, world, history) -> float:
+        """The nominal plan's risk."""
+        nominal = plans.positions(plans.start_state(world.ego), [plans.nominal(world.ego)], LANE_WIDTH)
+        return float(self.risks(history, to_road(nominal))[0])
+
+    @staticmethod
+    def triggered(value, threshold) -> bool:
+        return value >= threshold
+
+    def act(self, world, history, value) -> Decision:
+        """The lowest-risk candidate."""
+        lane = plans.current_lane(world.ego)
+        maneuvers = plans.candidate_set(lane, LANES)
+        candidates = plans.positions(plans.start_state(world.ego), maneuvers, LANE_WIDTH)
+        risks = self.risks(history, to_road(candidates))
+        chosen = choose(risks, maneuvers, lane)
+        return Decision(maneuvers[chosen], value, candidates, risks, chosen)
+
+
+def score(approaches, name: str, prediction, states, accels, boxes: list, origins, road_plans) -> np.ndarray:
+    """P_k (G, V, K) of the plans ``road_plans`` (G, K, 2) against V vehicles at ``origins`` (V, 2)
+    (road frame), each with its grid-frame state (V, 4), measured acceleration (V, 2) and box, by
+    the approach ``name`` of ``approaches``: one FRS per vehicle scored against every plan."""
+    relative = road_plans[None] - np.asarray(origins)[:, None, None]        # (V, G, K, 2), each vehicle's frame
+    p_step, _ = approaches.assess(prediction, list(range(len(states))), states, accels, relative, boxes,
+                                  names=[name])[name]
+    return p_step.transpose(1, 0, 2)
+
+
+def make(name: str, approaches=None, predictor=None):
+    """The system ``name`` (one of ``SYSTEMS``)."""
+    if name == "none":
+        return Unguarded()
+    if name == "ttc":
+        return TTCRule()
+    return RiskGuardian(name, approaches, predictor)
+

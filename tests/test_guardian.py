@@ -1,0 +1,138 @@
+"""The guardian in closed loop: plans, the TTC rule, the choice of the lowest-risk plan, the
+episodes' physics, the thresholds' shared runs and the command's JSON rows."""
+import json
+
+import numpy as np
+import pytest
+from fake_predictor import RecordingPredictor
+
+from scenarios.approaches import Approaches
+from scenarios.guardian import candidates as plans
+from scenarios.guardian import systems
+from scenarios.guardian.episodes import LENGTH, WIDTH, Episode, build
+from scenarios.guardian.loop import run_episode
+from scenarios.guardian.observe import to_road
+from scenarios.guardian.run import parse_plan
+from scenarios.risk_loop import STEPS, make_engine
+from warpfrs import Axis, Grid
+from warpfrs.cli import main
+from warpfrs.collision import Vehicle, combine
+from warpfrs.errors import InputError
+
+GRID = Grid(Axis(-14.0, 10.0, 2.0, "grid.x"), Axis(-4.0, 4.0, 1.0, "grid.y"), Axis(0.0, 40.0, 2.0, "grid.vx"),
+            Axis(-2.5, 2.5, 0.5, "grid.vy"), "moving")
+CRASHING_CUTIN = Episode("cutin", 5, 1)   # a crash-bound cut-in from the right that crashes unguarded
+
+
+def test_plans_move_as_their_maneuver_says():
+    start = np.array([0.0, 4.0, 20.0, 0.0])
+    x, y, vx, vy = plans.motion(start, 0.0, 4.0, 2.0, [2.0])
+    assert x[0] == pytest.approx(40.0) and vx[0] == pytest.approx(20.0)        # 20 m/s for 2 s is 40 m
+    x, _, vx, _ = plans.motion(start, -5.0, 4.0, 2.0, [3.0, 5.0])              # stops after 4 s, 40 m, and stays
+    assert x == pytest.approx([20 * 3 - 2.5 * 9, 40.0]) and vx == pytest.approx([5.0, 0.0])
+    moving = np.array([0.0, 4.0, 20.0, 1.5])                                    # a lateral move under way
+    _, y, _, vy = plans.motion(moving, 0.0, 8.0, 3.0, [1e-6, 3.0, 4.0])
+    assert y == pytest.approx([4.0, 8.0, 8.0], abs=1e-5) and vy == pytest.approx([1.5, 0.0, 0.0], abs=1e-5)
+    assert len(plans.candidate_set(0, 3)) >= 50 and len(plans.candidate_set(1, 3)) == 81
+
+
+def test_the_ttc_rule_brakes_below_its_threshold():
+    world = build(Episode("clean", 0, 0))
+    ego = world.ego
+    ahead, merging = world.others[:2]
+    ahead.position, ahead.speed, ahead.heading = ego.position + [25.0, 0.0], ego.speed - 10.0, 0.0
+    assert systems.time_to_collision(ego, [ahead]) == pytest.approx((25.0 - LENGTH) / 10.0)   # 2 s
+    rule = systems.TTCRule()
+    assert rule.triggered(2.0, 2.5) and not rule.triggered(2.0, 2.0)
+    decision = rule.act(world, None, 2.0)
+    assert decision.maneuver.accel == -systems.AEB_DECEL and decision.maneuver.lane == ego.lane_index[2]
+    merging.position, merging.speed = ego.position + [30.0, 4.0], ego.speed - 5.0
+    merging.heading = 0.0
+    assert systems.time_to_collision(ego, [merging]) == np.inf                  # beside, keeping its lane
+    merging.heading = -0.1                                                       # toward the ego's lane
+    closing = ego.speed - merging.velocity[0]
+    assert systems.time_to_collision(ego, [merging]) == pytest.approx((30.0 - LENGTH) / closing)
+
+
+def test_an_unguarded_crash_bound_cut_in_crashes_and_the_ttc_rule_acts_at_its_threshold():
+    alone = run_episode(CRASHING_CUTIN, systems.Unguarded())[0]
+    p = CRASHING_CUTIN.params()
+    assert alone.crashed and p["t_start"] < alone.crash_time < p["t_start"] + p["duration"] + 1.0
+    ttc = run_episode(CRASHING_CUTIN, systems.TTCRule(), (2.0,), keep_frames=True)[0]
+    values = [f["decision"].value for f in ttc.frames]
+    acting = [f["decision"].maneuver is not None for f in ttc.frames]
+    assert acting == [v < 2.0 for v in values] and any(acting) and ttc.interventions >= 1
+
+
+def test_thresholds_sharing_a_run_give_what_each_gives_alone():
+    rule, episode = systems.TTCRule(), CRASHING_CUTIN
+    shared = [o.record() for o in run_episode(episode, rule, (0.5, 2.0, 4.0))]
+    alone = [run_episode(episode, rule, (t,))[0].record() for t in (0.5, 2.0, 4.0)]
+    assert shared == alone and shared[0] != shared[2]
+
+
+@pytest.fixture(scope="module")
+def guardian():
+    engine = make_engine("cpu", GRID)
+    approaches = Approaches(engine, ("predicted",), "product", batch=8, steps=STEPS, ego=Vehicle(LENGTH, WIDTH))
+    return systems.RiskGuardian("predicted", approaches, RecordingPredictor(left_ay=0.8))
+
+
+def test_the_guardian_takes_the_lowest_risk_candidate(guardian):
+    out = run_episode(CRASHING_CUTIN, guardian, (0.05,), keep_frames=True)[0]
+    chosen = [f["decision"] for f in out.frames if f["decision"].plans is not None]
+    assert chosen
+    for d in chosen:
+        assert d.value >= 0.05 and d.risks[d.chosen] <= d.risks.min() + systems.TIE
+    calm = [f["decision"] for f in out.frames if f["decision"].plans is None]
+    assert all(d.value < 0.05 for d in calm)
+
+
+def test_candidate_risks_are_the_risk_loop_s_own_per_plan(guardian):
+    world = build(CRASHING_CUTIN)
+    from scenarios.guardian.observe import History
+
+    history = History(world.ego, world.others)
+    history.sample()
+    while world.time < 2.0 - 1e-9:
+        world.step(0.1)
+        world.step(0.1)
+        history.sample()
+    maneuvers = plans.candidate_set(1, 3)[::20]
+    road = to_road(plans.positions(plans.start_state(world.ego), maneuvers, 4.0))
+    index = guardian.reachable(history, history.others, road)
+    risks = guardian.risks(history, road)
+    origins, velocities = history.now(index)
+    prediction = guardian.predictor.predict(history.features(index))
+    one_by_one = []
+    for plan in road:   # one assess per candidate, vehicle by vehicle
+        p_col = []
+        for b, i in enumerate(index):
+            state = [[0.0, 0.0, *velocities[b]]]
+            relative = (plan - origins[b])[None, None]
+            p_step, _ = guardian.approaches.assess(prediction, [b], state, [[0.0, 0.0]], relative, [history.boxes[i]],
+                                                   names=["predicted"])["predicted"]
+            p_col.append(combine(p_step[0, 0]))
+        one_by_one.append(1 - np.prod(1 - np.array(p_col)))
+    assert index and np.max(one_by_one) > 0.01
+    np.testing.assert_allclose(risks, one_by_one, atol=1e-6)
+
+
+def test_systems_and_thresholds_are_parsed_or_refused():
+    assert parse_plan("ttc,none", ["ttc=2,1"]) == {"none": (None,), "ttc": (1.0, 2.0)}
+    for names, thresholds in (("ttc,brake", ()), ("ttc", ["predicted=0.2"]), ("ttc", ["ttc=a"]), ("ttc", ["ttc=0"])):
+        with pytest.raises(InputError):
+            parse_plan(names, thresholds)
+
+
+def test_the_command_writes_a_row_per_system_and_threshold(tmp_path, capsys):
+    out = tmp_path / "guard.json"
+    assert main(["guard", "--episodes", "1", "--clean", "1", "--systems", "none,ttc", "--thresholds", "ttc=1,3",
+                 "--device", "cpu", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["systems"]
+    assert [r["threshold"] for r in rows["none"]] == [None] and [r["threshold"] for r in rows["ttc"]] == [1.0, 3.0]
+    for row in rows["none"] + rows["ttc"]:
+        assert row["hazard_episodes"] == 1 and row["clean_episodes"] == 1 and row["mean_speed"] > 15.0
+        assert row["crashes"] in (0, 1) and row["false_interventions_per_100km"] >= 0.0
+    assert main(["guard", "--systems", "ttc", "--rerun", str(tmp_path / "x.rrd"), "--device", "cpu"]) == 2
+    assert "--rerun" in capsys.readouterr().err
