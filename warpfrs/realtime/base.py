@@ -25,6 +25,7 @@ from warpfrs.initial import point_cells
 from warpfrs.kernels import staging as staging_kernels
 from warpfrs.realtime.guard import OneCaller
 from warpfrs.realtime.regions import RegionPlans, initial_boxes
+from warpfrs.realtime.score import Scorer, check_score
 from warpfrs.realtime.staging import Packed, Summary
 from warpfrs.values import integer, numbers
 
@@ -70,6 +71,8 @@ class Realtime:
         self._count = 0  # vehicles of the last call
         self._marginal = None  # the device buffer of `_device_marginals`
         self._last = None  # the last call (`Call`)
+        self._scorer = None  # the buffers of `score`, made on first use
+        self._tables_built = False  # whether `score` has built the last call's summed-area tables
         self._strides = np.cumprod((engine.grid.shape[1:] + (1,))[::-1])[::-1]  # flat index of (ix, iy, ivx, ivy)
 
     def _stage(self, fields: dict) -> None:
@@ -94,7 +97,7 @@ class Realtime:
 
         The host side is vectorised over the vehicles and runs once per call, before the launches."""
         with self._caller:
-            self._count = 0  # (until this call's results are in)
+            self._count, self._tables_built = 0, False  # (until this call's results are in)
             call = self._check(inputs, states, ego_positions, vehicles)
             self._stage_inputs(inputs, call)
             self._grow(self._staged[2])
@@ -123,6 +126,31 @@ class Realtime:
         if self._count:
             self._launch_marginals(self._marginal)
         return self._marginal
+
+    def score(self, candidates, origins, ego: Vehicle = None, ego_spread=None, reduce: str = "steps") -> np.ndarray:
+        """P_k (G, V, K) float64 of G candidate ego plans against the V vehicles of the last
+        `assess`, by its overlap rule, from their FRS left on the device (the product mode only).
+
+        candidates: (G, K, 2) the ego's planned centres at steps 1..K in one road frame (m);
+        origins: (V, 2) where each vehicle was at t in that frame (each vehicle's grid frame, its
+        drift and its box from the last call are applied here); ego: the ego's box for this call
+        (default the constructor's); ego_spread: (dx, dy) m, the ego anywhere within +-dx, +-dy of
+        each planned centre (a bound set: the overlap box widens by it); reduce: "vehicles" for
+        P_col (G, V) by the product rule, "plans" for each candidate's combined risk
+        1 - prod_v (1 - P_col,v) (G,), both folded on the device (`score.py`)."""
+        with self._caller:
+            if self.collision != "product":
+                raise InputError("collision: score needs the product mode; a first-hit FRS absorbs the mass that "
+                                 "meets one ego plan, so every candidate needs an FRS of its own (assess each)")
+            vehicles = self._last.vehicles if self._count else []
+            candidates, origins, half = check_score(candidates, origins, self._count, self.steps, vehicles,
+                                                    ego or self.ego, ego_spread, reduce)
+            if self._scorer is None:
+                self._scorer = Scorer(self.engine, self.batch, self.steps)
+            if not self._tables_built:  # once per assess: the FRS summed over velocities, then its tables
+                self._scorer.build(self._device_marginals(), self._count)
+                self._tables_built = True
+            return self._scorer.score(self._count, candidates, origins, self._last.drift, half, reduce)
 
     def region_sizes(self) -> np.ndarray:
         """States in each staged vehicle's launch region at steps 0..K, (batch, K + 1)."""
