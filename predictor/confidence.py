@@ -44,8 +44,8 @@ class Settings:
     """What is believed and how fast: scales of the standard deviations, their prior, the
     forgetting time constant ``memory`` (s) and the likelihood's ``weight`` per 0.4 s."""
 
-    scales: tuple = (0.6, 1.0, 1.7)
-    prior: tuple = (0.25, 0.5, 0.25)
+    scales: tuple = (0.5, 0.75, 1.0)
+    prior: tuple = (1 / 3, 1 / 3, 1 / 3)
     memory: float = 4.0
     weight: float = 1.0
 

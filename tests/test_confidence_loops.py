@@ -12,6 +12,7 @@ from scenarios import assess, beliefs, calibration, risk_loop
 from scenarios.cutin import CutIn
 from scenarios.event_recording import write_event
 from warpfrs import Axis, Grid
+from warpfrs.cli import main
 
 FIXTURE = "tests/fixtures/highd"
 GRID = Grid(Axis(-2, 56, 2, "grid.x"), Axis(-4, 4, 1, "grid.y"), Axis(20, 32, 0.4, "grid.vx"),
@@ -84,3 +85,16 @@ def test_event_loop_keeps_the_other_cars_belief_over_time(cutin):
     # the stub's mixture (sigma 0.3 m/s^2, means 0 or a fixed lateral push) against the scripted
     # cut-in: the belief moves away from the prior once the car's motion is observed
     assert np.abs(loop.beliefs[-1] - SPREAD.prior).max() > 0.05
+
+
+@pytest.mark.parametrize("content, text", [(None, "--confidence NAME: expected on, off or a JSON file"),
+                                           ('{"scales": [1.0, 2.0], "prior": [0.9, 0.9]}', "confidence prior"),
+                                           ('{"scale": [1.0]}', "expected keys scales, prior, memory, weight")])
+def test_a_bad_confidence_value_gives_one_line(content, text, tmp_path, capsys):
+    path = tmp_path / "settings.json"
+    if content is not None:
+        path.write_text(content)
+    value = str(path) if content is not None else "maybe"
+    assert main(["calibrate", FIXTURE, "--confidence", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text.replace("NAME", value) in err[0], err

@@ -68,8 +68,8 @@ def run(args) -> int:
                          f"--cluster and --out")
     carriageways = sorted({s for s, _ in chosen})
     grid = select_grid(args.grid, np.concatenate([t.velocity for s in carriageways for t in scenes[s].tracks]))
-    recipes = models(args, grid, options)
     beliefs = confidence(args)
+    recipes = models(args, grid, options)
     units = assess.units(scenes, chosen, folders, recipes, args.start, args.stop, approaches, args.collision, beliefs)
     report = execution.Report({})
     result = None

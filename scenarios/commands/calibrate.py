@@ -51,8 +51,8 @@ def run(args) -> int:
         approaches = parse_approaches(args.approaches)
         scenes = execution.scenes(folders)
         grid = select_grid(args.grid, np.concatenate([t.velocity for s in scenes for t in s.tracks]))
-        recipes = models(args, grid, options)
         beliefs = confidence(args)
+        recipes = models(args, grid, options)
         units = calibration.units(folders, recipes, samples, ghosts, args.seed, args.lane_change_share, approaches,
                                   args.collision, beliefs)
     settings = calibration.settings(samples, ghosts, args.seed, args.lane_change_share, args.collision, grid,

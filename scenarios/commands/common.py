@@ -1,4 +1,5 @@
 """What the scenario commands share: the risk options, the output flags, the model recipes of a run."""
+import json
 import os
 
 from scenarios import execution
@@ -22,18 +23,28 @@ def add_common_args(p, outputs=tuple(OUTPUTS)) -> None:
         p.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
     p.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
     p.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
-    p.add_argument("--confidence", choices=("on", "off"), default=CONFIDENCE,
+    p.add_argument("--confidence", default=CONFIDENCE, metavar="on|off|FILE.json",
                    help="weight the predicted mixtures by each vehicle's belief over the predictor's spread, "
-                        f"updated from its observed motion (docs/confidence.md; default {CONFIDENCE})")
+                        "updated from its observed motion; FILE.json: other settings (scales, prior, memory, "
+                        f"weight) (docs/confidence.md; default {CONFIDENCE})")
 
 
 def confidence(args):
-    """The `predictor.confidence.Settings` of --confidence on, None when off."""
-    if args.confidence != "on":
-        return None
+    """The `predictor.confidence.Settings` of --confidence (on: the shipped ones, FILE.json: its
+    keys), None when off; InputError naming the option for a bad value or file."""
     from predictor.confidence import Settings
 
-    return Settings()
+    value = args.confidence
+    if value in ("on", "off"):
+        return Settings() if value == "on" else None
+    try:
+        with open(value) as f:
+            keys = json.load(f)
+        return Settings(**keys)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"--confidence {value}: expected on, off or a JSON file of settings ({exc})") from None
+    except TypeError:
+        raise InputError(f"--confidence {value}: expected keys scales, prior, memory, weight") from None
 
 
 def add_recording_grid(p) -> None:
@@ -75,10 +86,11 @@ def models(args, grid, options: execution.Options) -> Models:
 def loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False) -> RiskLoop:
     """The risk loop of a command: device, engine and predictor picked once; markov_inits: the
     Markov baselines' starts ("zero", "measured")."""
+    beliefs = confidence(args)
     recipes = models(args, grid, execution.Options())
     return RiskLoop(recipes.engine(), recipes.load_predictor(), ["predicted", *markov_names(markov_inits)],
                     collision=args.collision, keep_frs=keep_frs, stop_above=stop_above, progress=progress,
-                    confidence=confidence(args))
+                    confidence=beliefs)
 
 
 def markov_names(markov_inits) -> tuple:

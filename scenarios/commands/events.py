@@ -207,10 +207,10 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid, paper_lead=No
         runs = sweep.run_events(loop(args, inits, keep_frs=True, grid=grid), list(events) + list(twins))
         pairs, twin_pairs = runs[:len(events)], runs[len(events):]
     else:
+        beliefs = confidence(args)
         recipes = models(args, grid, options)
         markov = markov_names(inits)
         stop_above = not twins
-        beliefs = confidence(args)
         config = {"command": "sweep", "title": title, "approaches": markov, "collision": args.collision,
                   "stop_above": stop_above, "grid": recipes.grid.as_dict(), "predictor": recipes.predictor,
                   "confidence": beliefs and beliefs.as_dict()}
