@@ -34,11 +34,10 @@ def main() -> int:
     measure = P_SRS(configuration(scenario, args.ego), device=args.device)
     combined = measure.compute(None, args.time_step, verbose=False)
     seconds = time.perf_counter() - start
-    names = {k: o for o, (_, k) in measure.tracks.items()}
-    rows = measure.assessment.rows[:, 1]
-    for k, p in zip(rows, measure.assessment.p_col["predicted"]):
-        print(f"vehicle {names[int(k)]}: P_col {p:.6f}")
-    print(f"P_SRS (ego {args.ego}, time step {args.time_step}, {len(rows)} vehicles in reach): {combined:.6f}; "
+    vehicles = measure.assessed()
+    for vehicle, p in zip(vehicles, measure.assessment.p_col["predicted"]):
+        print(f"vehicle {vehicle}: P_col {p:.6f}")
+    print(f"P_SRS (ego {args.ego}, time step {args.time_step}, {len(vehicles)} vehicles in reach): {combined:.6f}; "
           f"{seconds:.1f} s including the import, predictor and engine set-up")
     start = time.perf_counter()
     measure.compute(None, args.time_step, verbose=False)

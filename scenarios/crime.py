@@ -167,7 +167,7 @@ class P_SRS(CriMeBase or Standalone):
         super().__init__(config)
         self.predictor, self.engine, self.device, self.grid, self.collision = predictor, engine, device, grid, collision
         self.scenes, self.tracks, self.left_out, self.rate = imported(self.sce)
-        self.assessment = self.approaches = None
+        self.assessment = self.approaches = self.scene_number = None
 
     def compute(self, vehicle_id: int = None, time_step: int = 0, verbose: bool = True) -> float:
         """P_col of ``vehicle_id`` with the ego within 2 s of ``time_step``; with ``vehicle_id`` None
@@ -175,7 +175,7 @@ class P_SRS(CriMeBase or Standalone):
         2 s of recorded future there, or the vehicle no 2 s of history, another carriageway or a speed
         off the grid. Keeps the assessment for ``visualize``."""
         s, k, i = self._ego_at(time_step)
-        scene = self.scenes[s]
+        scene, self.scene_number = self.scenes[s], s
         if vehicle_id is None:
             rows = neighbours(scene, k, i)
         else:
@@ -194,6 +194,14 @@ class P_SRS(CriMeBase or Standalone):
             print(f"{NAME} of {who} with ego {self.ego_vehicle.obstacle_id} at time step {time_step}: {self.value:.6f}")
         return self.value
 
+    def assessed(self) -> list:
+        """The obstacle ids of the vehicles the last ``compute`` assessed, in the order of the rows of
+        ``assessment`` (its ``p_col["predicted"]``, ``frs``)."""
+        if self.assessment is None:
+            raise InputError("assessed: compute first")
+        names = {k: o for o, (s, k) in self.tracks.items() if s == self.scene_number}
+        return [names[int(k)] for k in self.assessment.rows[:, 1]]
+
     def compute_criticality(self, time_step: int, vehicle_id: int = None, verbose: bool = True) -> float:
         """CriMe's entry point: ``compute`` (without a vehicle: combined over the neighbours in reach)."""
         return self.compute(vehicle_id, time_step, verbose)
@@ -206,8 +214,8 @@ class P_SRS(CriMeBase or Standalone):
             raise InputError("visualize: compute first")
         if not 1 <= step <= STEPS:
             raise InputError(f"visualize: step must be within 1..{STEPS}, got {step}")
-        names = {k: o for o, (_, k) in self.tracks.items()}
-        fig = figure(self.assessment, step, names, f"P_SRS = {self.value:.4f} at time step {self.time_step}")
+        fig = figure(self.assessment, step, self.assessed(), self.ego_vehicle.obstacle_id,
+                     f"P_SRS = {self.value:.4f} at time step {self.time_step}")
         if path:
             from warpfrs.outputs import atomic_write
 
@@ -241,8 +249,9 @@ class P_SRS(CriMeBase or Standalone):
         if t != s:
             raise InputError(f"vehicle {vehicle_id}: drives on the other carriageway than the ego")
         m = int(frame - self.scenes[s].first_frame[j])
-        back = (HISTORY - 1) * frames_per_step(self.scenes[s].recording)
-        if not back <= m < len(self.scenes[s].tracks[j].frame):
+        if not 0 <= m < len(self.scenes[s].tracks[j].frame):
+            raise InputError(f"vehicle {vehicle_id}: not in the scenario at time step {time_step}")
+        if m < (HISTORY - 1) * frames_per_step(self.scenes[s].recording):
             raise InputError(f"vehicle {vehicle_id}: no 2 s of recorded history at time step {time_step}")
         return j, m
 
@@ -283,11 +292,11 @@ class P_SRS(CriMeBase or Standalone):
         return self.engine
 
 
-def figure(a, step: int, names: dict, title: str):
+def figure(a, step: int, names: list, ego_name, title: str):
     """The road map of an assessment ``a`` at one time: each row's FRS position marginal at FRS step
     ``step`` (probability summed over velocities, %, cells above ``MIN_SHOWN``) in the road frame,
-    the boxes at t of the ego and the vehicles assessed (labelled ``names[track number]`` and their
-    P_col), the ego's planned box at t + step dt (dashed); a ``Figure``."""
+    the boxes at t of the ego (``ego_name``) and of the vehicles assessed (labelled ``names[row]``
+    and their P_col), the ego's planned box at t + step dt (dashed); a ``Figure``."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
@@ -306,7 +315,7 @@ def figure(a, step: int, names: dict, title: str):
         mesh = ax.pcolormesh(cell_edges(a.grid.x, ox), cell_edges(a.grid.y, oy), shown, cmap="Greys", vmin=0.0,
                              vmax=vmax, shading="flat")
         xs.append(scene.tracks[k].position[m, 0])
-        ax.annotate(f"{names[k]}: {100 * a.p_col[APPROACH][r]:.2f}%", scene.tracks[k].position[m],
+        ax.annotate(f"{names[r]}: {100 * a.p_col[APPROACH][r]:.2f}%", scene.tracks[k].position[m],
                     fontsize=7, color=COLOURS["other"], ha="center", va="bottom")
     for (centre, length, width), colour, dashed in (
             ((ego.position[i], ego.length, ego.width), COLOURS["ego"], False),
@@ -324,7 +333,7 @@ def figure(a, step: int, names: dict, title: str):
     ax.set_xlabel("x along the road (m)")
     ax.set_ylabel("y to the left (m)")
     ax.set_title(f"{title}: FRS of each vehicle in reach at t + {step * DT:.1f} s (cells > {MIN_SHOWN:.0%}); "
-                 f"ego {names[a.selection.ego]} blue, its plan dashed", fontsize=9)
+                 f"ego {ego_name} blue, its plan dashed", fontsize=9)
     if mesh is not None:
         fig.colorbar(mesh, ax=ax, label="probability (%)", shrink=0.8)
     return fig

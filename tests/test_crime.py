@@ -82,6 +82,18 @@ def measure(path: str, ego: int, predictor, engine):
     return crime.P_SRS(crime.configuration(read_scenario(path), ego), predictor=predictor, engine=engine)
 
 
+@pytest.fixture(scope="module")
+def closing(tmp_path_factory) -> str:
+    """The fixture with a ghost ego on the path of the car behind, 1 s ahead of it at half its pace."""
+    return with_ghost(tmp_path_factory.mktemp("closing"), BEHIND, 10, 0.5)
+
+
+@pytest.fixture(scope="module")
+def recorded(predictor, engine):
+    """P_SRS of the recorded ego (shared: every test computes before it reads)."""
+    return measure(FIXTURE, EGO, predictor, engine)
+
+
 def project_assess(path: str, ego: int, predictor, engine, tmp_path) -> dict:
     """obstacle id -> P_col at STEP of every neighbour of ``ego``, by `warpfrs data import-commonroad`
     and `scenarios.assess` on the recording it writes (ids matched by size and first frame)."""
@@ -101,14 +113,12 @@ def project_assess(path: str, ego: int, predictor, engine, tmp_path) -> dict:
 
 
 @pytest.mark.parametrize("case", ["recorded ego", "ghost closing in"])
-def test_p_srs_is_assess_on_the_imported_scenario(case, predictor, engine, tmp_path):
-    path, ego, vehicle = ((FIXTURE, EGO, LEADER) if case == "recorded ego"
-                          else (with_ghost(tmp_path, BEHIND, 10, 0.5), GHOST, BEHIND))
+def test_p_srs_is_assess_on_the_imported_scenario(case, predictor, engine, closing, tmp_path):
+    path, ego, vehicle = (FIXTURE, EGO, LEADER) if case == "recorded ego" else (closing, GHOST, BEHIND)
     expected = project_assess(path, ego, predictor, engine, tmp_path)
     m = measure(path, ego, predictor, engine)
     everyone = m.compute(None, STEP, verbose=False)
-    names = {k: o for o, (_, k) in m.tracks.items()}
-    got = {names[int(k)]: float(p) for k, p in zip(m.assessment.rows[:, 1], m.assessment.p_col["predicted"])}
+    got = {vehicle: float(p) for vehicle, p in zip(m.assessed(), m.assessment.p_col["predicted"])}
     assert len(got) >= 3 and sorted(got) == sorted(expected)
     assert got == pytest.approx(expected, abs=1e-6)
     assert everyone == pytest.approx(1.0 - np.prod(1.0 - np.array(list(expected.values()))), abs=1e-6)
@@ -119,17 +129,16 @@ def test_p_srs_is_assess_on_the_imported_scenario(case, predictor, engine, tmp_p
         assert expected[BEHIND] > 0.5 and everyone >= expected[BEHIND]
 
 
-def test_zero_where_the_frs_cannot_reach_the_plan(predictor, engine, tmp_path, capsys):
+def test_zero_where_the_frs_cannot_reach_the_plan(predictor, engine, recorded, tmp_path, capsys):
     path = with_ghost(tmp_path, BEHIND, -20, 1.0)   # 2 s behind the car behind, at its pace
     m = measure(path, GHOST, predictor, engine)
     assert m.compute(LEADER, STEP) == 0.0           # about 60 m ahead
     assert "collision probability via stochastic reachable sets of vehicle 472 with ego 9001" in capsys.readouterr().out
-    recorded = measure(FIXTURE, EGO, predictor, engine)
     assert recorded.compute(ASIDE, STEP, verbose=False) == 0.0   # two lanes to the right
 
 
-def test_the_import_keeps_every_obstacle_with_its_own_track(predictor, engine):
-    m = measure(FIXTURE, EGO, predictor, engine)
+def test_the_import_keeps_every_obstacle_with_its_own_track(recorded):
+    m = recorded
     scenario = read_scenario(FIXTURE)
     assert sorted(m.tracks) == sorted(o.obstacle_id for o in scenario.dynamic_obstacles)
     for o in scenario.dynamic_obstacles:
@@ -139,7 +148,9 @@ def test_the_import_keeps_every_obstacle_with_its_own_track(predictor, engine):
         assert track.frame[0] == o.initial_state.time_step + 1
 
 
-def test_errors_name_the_vehicle_and_the_time_step(predictor, engine):
+def test_errors_name_the_vehicle_and_the_time_step(predictor, engine, closing):
+    with pytest.raises(InputError, match="vehicle 9001: not in the scenario at time step 20"):
+        measure(closing, EGO, predictor, engine).compute(GHOST, 20)  # the ghost starts at 21
     m = measure(FIXTURE, EGO, predictor, engine)
     for vehicle, step, words in ((LEADER, 30, "ego 477: no state with 2 s of recorded future at time step 30"),
                                  (LEADER, 5, "vehicle 472: no 2 s of recorded history at time step 5"),
@@ -153,14 +164,15 @@ def test_errors_name_the_vehicle_and_the_time_step(predictor, engine):
     config.scenario = None
     with pytest.raises(InputError, match="configuration: no scenario"):
         crime.P_SRS(config, predictor=predictor, engine=engine)
-    with pytest.raises(InputError, match="visualize: compute first"):
-        m.visualize()
+    for call in (m.visualize, m.assessed):
+        with pytest.raises(InputError, match="compute first"):
+            call()
     with pytest.raises(InputError, match="not 1 / \\(a multiple of 5 Hz\\)"):
         crime.frame_rate(0.03)
 
 
-def test_visualize_draws_each_vehicle_frs(predictor, engine, tmp_path):
-    m = measure(with_ghost(tmp_path, BEHIND, 10, 0.5), GHOST, predictor, engine)
+def test_visualize_draws_each_vehicle_frs(predictor, engine, closing, tmp_path):
+    m = measure(closing, GHOST, predictor, engine)
     m.compute(None, STEP, verbose=False)
     path = tmp_path / "p_srs.png"
     fig = m.visualize(str(path))
@@ -170,7 +182,7 @@ def test_visualize_draws_each_vehicle_frs(predictor, engine, tmp_path):
     assert f"P_SRS = {m.value:.4f} at time step {STEP}" in ax.get_title()
 
 
-def test_crime_subclass(predictor, engine):
+def test_crime_subclass(predictor, engine, recorded):
     pytest.importorskip("commonroad_crime", reason="commonroad-crime is not installed (pip install -e '.[crime]')")
     from commonroad_crime.data_structure.base import CriMeBase
     from commonroad_crime.data_structure.configuration import CriMeConfiguration
@@ -180,8 +192,7 @@ def test_crime_subclass(predictor, engine):
     config.update(ego_id=EGO, sce=CommonRoadFileReader(FIXTURE).open(lanelet_assignment=True)[0])
     m = crime.P_SRS(config, predictor=predictor, engine=engine)
     assert isinstance(m, CriMeBase) and m.measure_name == TypeProbability.P_SRS
-    assert m.compute(None, STEP, verbose=False) == measure(FIXTURE, EGO, predictor, engine).compute(
-        None, STEP, verbose=False)
+    assert m.compute(None, STEP, verbose=False) == recorded.compute(None, STEP, verbose=False)
     with pytest.raises(InputError, match="P_SRS takes a CriMeConfiguration"):
         plain = crime.Configuration()
         plain.update(ego_id=EGO, sce=read_scenario(FIXTURE))
