@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from predictor.api import DEFAULT_A, DEFAULT_LC
-from scenarios import assess, calibration, execution
+from scenarios import assess_units, calibration, execution, neighbours
 from scenarios.risk_loop import Models
 from warpfrs import Grid
 
@@ -43,7 +43,7 @@ def workloads(folder: str, models, egos: int) -> list:
     """(name, command, units) of each workload."""
     folders = (os.path.abspath(folder),)
     scenes = execution.scenes(folders)
-    chosen = assess.egos(scenes, ["all"], *WINDOW)[:egos]
+    chosen = neighbours.egos(scenes, ["all"], *WINDOW)[:egos]
     ids = " ".join(f"{scenes[s].recording.id}:{scenes[s].tracks[k].id}" for s, k in chosen)
     common = f"--grid moving --device {models.device}"
     return [
@@ -55,7 +55,7 @@ def workloads(folder: str, models, egos: int) -> list:
          calibration.units(folders, models, 64, GHOSTS, approaches=("markov",))),
         ("assess, predicted + markov",
          f"warpfrs assess --recording {folder} --ego {ids} --from {WINDOW[0]:g} --to {WINDOW[1]:g} {common}",
-         assess.units(scenes, chosen, folders, models, *WINDOW, ("predicted", "markov"), "product")),
+         assess_units.units(scenes, chosen, folders, models, *WINDOW, ("predicted", "markov"), "product")),
     ]
 
 

@@ -19,7 +19,7 @@ is its plan: give a planner's trajectory as the ego obstacle to score it). So P_
 - A vehicle needs 2 s of recorded history at ``time_step`` and the ego 2 s of recorded future;
   both on one carriageway (the FRS lives in one direction's road frame).
 - Combined over vehicles: ``1 - prod_v (1 - P_col,v)`` over the ego's neighbours in reach
-  (``scenarios.assess.REACH``), the FRS of each vehicle propagated on its own (independent
+  (``scenarios.neighbours.REACH``), the FRS of each vehicle propagated on its own (independent
   vehicles); 0 when none is in reach. ``compute_criticality`` gives this value too (CriMe's base
   class would take the largest single P_col over every obstacle of the scenario instead).
 """
@@ -31,7 +31,8 @@ import numpy as np
 
 from predictor.constants import FUTURE_EVERY, HISTORY
 from predictor.data.samples import frames_per_step
-from scenarios.assess import Selection, assess, neighbours
+from scenarios.assess import assess
+from scenarios.neighbours import Selection, neighbours
 from scenarios.risk_loop import DT, STEPS
 from warpfrs.errors import InputError
 

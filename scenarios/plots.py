@@ -1,4 +1,5 @@
-"""The paper's figures of an event and of a sweep (matplotlib, imported when called).
+"""The figures of the commands: an event, a sweep, its twins, a calibration, an assessment
+(matplotlib, imported when called).
 
 Event figure:
 
@@ -10,7 +11,7 @@ Event figure:
 - P_col(t) (%) of each approach with the 20% threshold, each approach's first crossing (star) and
   the crash time.
 
-Sweep figure: the warning time (crash time minus the first time above 20%) per event and approach.
+Sweep figure: the warning time (crash time minus the first alarm at 20%) per event and approach.
 
 Twins figure (`warpfrs sweep --plot-twins`): per approach and alarm threshold, the mean warning time
 on the crash events (s) against the share of near-miss twins alarmed (%), a point per threshold
@@ -20,12 +21,16 @@ and each approach's matched threshold (the smallest within the budget, star); de
 
 Reliability figure (`warpfrs calibrate`): per approach the observed collision frequency against
 the mean P_col in each fixed bin, with the bin's count, above the counts per bin.
+
+Assessment figure (`warpfrs assess --plot`): P_col over time of each neighbour in reach, a panel per
+approach, a cross where the boxes overlapped within 2 s.
 All functions return the ``matplotlib.figure.Figure`` they wrote (no pyplot, no global backend).
 """
 import numpy as np
 
 from scenarios.alarm import LEVEL, THRESHOLD
-from scenarios.risk_loop import DT
+from scenarios.assess_text import count
+from scenarios.risk_loop import DT, EVERY
 
 MIN_SHOWN = 0.01
 LABELS = {"predicted": "prediction-based (ours)", "markov": "Markov baseline (zero input)",
@@ -267,5 +272,54 @@ def guard_figure(path: str, systems: dict, title: str):
     ax.set_ylim(bottom=0)
     ax.set_xlim(left=0)
     ax.legend(fontsize=8, loc="best")
+    fig.savefig(path, dpi=DPI)
+    return fig
+
+
+# tab10, one colour per neighbour in the assess figure and its Rerun recording (0..255 RGB)
+PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+           (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+
+
+def colour(n: int) -> tuple:
+    """The n-th neighbour's colour, 0..255 RGB."""
+    return PALETTE[n % len(PALETTE)]
+
+
+def series(a, values: np.ndarray, vid: int) -> np.ndarray:
+    """(T,) ``values`` (N,) of neighbour ``vid`` at every assessment time, NaN where not assessed."""
+    out = np.full(len(a.selection.times), np.nan)
+    sel = a.neighbour == vid
+    out[a.rows[sel, 0]] = values[sel]
+    return out
+
+
+def assess_figure(path: str, a):
+    """Write P_col over time per neighbour of the assessment ``a`` (``scenarios.assess.Assessment``),
+    a panel per approach, to the PNG ``path``; returns the figure."""
+    from matplotlib.figure import Figure
+
+    ego, times = a.ego, a.selection.times
+    ids = list(dict.fromkeys(a.neighbour.tolist()))
+    fig = Figure(figsize=(10, 2.6 * len(a.names) + 1.0), layout="constrained")
+    axes = fig.subplots(len(a.names), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, name in zip(axes, a.names):
+        for n, vid in enumerate(ids):
+            rgb = np.array(colour(n)) / 255
+            p = 100 * series(a, a.p_col[name], vid)
+            hit = series(a, a.overlap.astype(float), vid) == 1
+            ax.plot(times, p, ".-", color=rgb, ms=3, lw=1.2, label=f"vehicle {vid}")
+            ax.plot(times[hit], p[hit], "x", color=rgb, ms=6)
+        ax.axhline(100 * THRESHOLD, color="k", lw=0.8, ls=":", label=f"{LEVEL} threshold")
+        ax.set_ylim(-2, 102)
+        ax.set_ylabel("P_col (%)")
+        ax.set_title(LABELS[name], fontsize=9)
+    axes[-1].set_xlabel("recording time t (s)")
+    axes[-1].set_xlim(times[0] - EVERY, times[-1] + EVERY)
+    axes[0].plot([], [], "x", color="k", ms=6, label="the boxes overlapped\nwithin 2 s (recorded)")
+    fig.suptitle(f"Recording {ego.recording}: collision probability of each neighbour in reach "
+                 f"({count(len(ids), 'vehicle')}) with ego vehicle {ego.id},\n"
+                 f"against the ego's recorded future at t + 0.4 .. t + 2.0 s, {a.collision} rule", fontsize=10)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside right center", fontsize=8)
     fig.savefig(path, dpi=DPI)
     return fig

@@ -19,8 +19,7 @@ import rerun.blueprint as rrb
 from predictor.constants import FUTURE_EVERY
 from predictor.data.samples import frames_per_step
 from scenarios import rerun_log
-from scenarios.assess import colour
-from scenarios.plots import LABELS
+from scenarios.plots import LABELS, colour
 from scenarios.risk_loop import DT, STEPS
 
 

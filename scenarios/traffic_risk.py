@@ -1,7 +1,7 @@
 """False alarms in ordinary traffic: the risk loop over ego/neighbour pairs of a highD-format recording.
 
 A pair is a surrounding vehicle at a time t (a training-sample time of ``predictor.data.samples``,
-every ``every`` s) and an ego: another vehicle within 30 m along the road and at most one lane
+every ``every`` s) and an ego: another vehicle within ``REACH_X`` = 30 m along the road and at most one lane
 away, observed over [t, t + 2 s], whose actual future positions at t + 0.4 .. t + 2.0 serve as the
 plan. The surrounding vehicle's inputs are built exactly as its training samples are
 (``sample_arrays``). A pair is a conflict when the two 4 m x 2 m boxes (the engine's default) overlap at
@@ -14,10 +14,10 @@ import numpy as np
 from predictor.constants import STEP
 from predictor.data.samples import candidates, frames_per_step, sample_arrays
 from scenarios.alarm import alarms
+from scenarios.neighbours import REACH_X
 from scenarios.risk_loop import DT, STEPS
 from warpfrs.collision import Vehicle, combine, half_extents
 
-REACH_X = 30.0   # m, how far ahead or behind an ego may be
 HALF = half_extents(Vehicle(), Vehicle())  # m, how close the centres of two default boxes may come
 
 

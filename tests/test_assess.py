@@ -11,9 +11,10 @@ from predictor.constants import FRAME_RATE
 from predictor.data.highd_format import LOWER
 from predictor.data.highd_writer import CarriagewayTracks, layout_markings, write_recording
 from predictor.data.samples import candidates, load_scenes, sample_arrays
-from scenarios import assess, risk_loop
+from scenarios import assess, assess_record, neighbours, risk_loop
 from scenarios.cutin import CutIn
 from scenarios.event_recording import EVENT_INFO, LEAD, event_frames, event_tracks, write_event
+from scenarios.plots import assess_figure
 from scenarios.rerun_assess import write_assessment
 from warpfrs import Axis, Grid
 from warpfrs.cli import main
@@ -39,7 +40,7 @@ def cutin(engine, tmp_path_factory):
     ego = write_event(str(folder), event)
     scenes = load_scenes([str(folder)])
     stub, scripted = RecordingPredictor(), RecordingPredictor()
-    result = assess.assess(assess.select(scenes, str(ego)), stub, engine, ("predicted", "markov"), keep_frs=True)
+    result = assess.assess(neighbours.select(scenes, str(ego)), stub, engine, ("predicted", "markov"), keep_frs=True)
     loop = risk_loop.RiskLoop(engine, scripted, ("predicted", "markov")).run(event)
     return event, folder, scenes, result, loop, stub, scripted
 
@@ -146,7 +147,7 @@ def test_predictor_inputs_are_the_training_samples(cutin):
 def test_overlap_flags_follow_the_crash(cutin):
     """The boxes first overlap at the crash (4.671 s event time): within 2 s of t exactly from t = 2.8 s."""
     event, _, _, result, loop, *_ = cutin
-    row = assess.record(result)["neighbours"]["2"]
+    row = assess_record.record(result)["neighbours"]["2"]
     assert row["overlap"] == [bool(t > event.crash_time() - 2.0) for t in loop.times]
     assert row["overlap"].index(True) == 14 and row["times"][14] == 4.8
     assert row["p_k"]["markov"] == np.round(result.p_step["markov"], 6).tolist()
@@ -162,10 +163,10 @@ def test_overlap_unknown_where_the_future_is_not_recorded(cutin, engine, tmp_pat
                               tracks.velocity[keep], tracks.acceleration[keep], tracks.lane[keep], tracks.sizes,
                               tracks.section)
     write_recording(str(tmp_path), 1, [short], *layout_markings((3, 3), (LANE, LANE)), FRAME_RATE, EVENT_INFO)
-    result = assess.assess(assess.select(load_scenes([str(tmp_path)]), "1"), RecordingPredictor(), engine,
+    result = assess.assess(neighbours.select(load_scenes([str(tmp_path)]), "1"), RecordingPredictor(), engine,
                            ("predicted",))
-    flags = assess.record(result)["neighbours"]["2"]["overlap"]
-    assert flags[:-4] == assess.record(cutin[3])["neighbours"]["2"]["overlap"][:-4] and flags[-4:] == [None] * 4
+    flags = assess_record.record(result)["neighbours"]["2"]["overlap"]
+    assert flags[:-4] == assess_record.record(cutin[3])["neighbours"]["2"]["overlap"][:-4] and flags[-4:] == [None] * 4
 
 
 def test_neighbours_are_within_reach_with_history(engine, tmp_path):
@@ -178,7 +179,7 @@ def test_neighbours_are_within_reach_with_history(engine, tmp_path):
                           (31.0, 0, 30.0, 0, 150),     # 5: 31 m ahead: never
                           (10.0, 1, 30.0, 30, 150),    # 7: enters at 1.2 s: 2 s of history from 3.2 s
                           (-25.0, 1, 40.0, 0, 150)])   # 6: in reach from 2 s, its 40 m/s off the grid
-    selection = assess.select(load_scenes([str(tmp_path)]), "1")
+    selection = neighbours.select(load_scenes([str(tmp_path)]), "1")
     np.testing.assert_allclose(selection.times, 0.2 * np.arange(21))
     ids = np.array([selection.scene.tracks[k].id for k in selection.rows[:, 1]])
     at = selection.times[selection.rows[:, 0]]
@@ -188,11 +189,11 @@ def test_neighbours_are_within_reach_with_history(engine, tmp_path):
         np.testing.assert_allclose(at[ids == vid], np.arange(first, 4.0 + 1e-9, 0.2))
     result = assess.assess(selection, RecordingPredictor(), engine, ("predicted",))
     assert result.skipped == 11 and set(result.neighbour) == {2, 3, 7}
-    record = assess.record(result)
+    record = assess_record.record(result)
     assert record["neighbours"]["2"]["overlap"] == [False] * 5 + [None] * 6       # future unseen after 2.8 s
     assert record["neighbours"]["3"]["overlap"] == [False] * 11
     assert record["summary"]["neighbours"] == 3 and record["summary"]["skipped_off_grid"] == 11
-    late = assess.select(load_scenes([str(tmp_path)]), "1", start=3.0, stop=3.5)
+    late = neighbours.select(load_scenes([str(tmp_path)]), "1", start=3.0, stop=3.5)
     np.testing.assert_allclose(late.times, [3.0, 3.2, 3.4])
 
 
@@ -208,7 +209,7 @@ def test_outputs_of_the_cutin(cutin, tmp_path):
     import rerun as rr
 
     result = cutin[3]
-    fig = assess.figure(str(tmp_path / "a.png"), result)
+    fig = assess_figure(str(tmp_path / "a.png"), result)
     assert len(fig.axes) == 2 and "ego vehicle 1" in fig.texts[0].get_text()
     assert fig.axes[0].get_lines()[0].get_label() == "vehicle 2"
     write_assessment(str(tmp_path / "a.rrd"), result)
@@ -285,10 +286,10 @@ def test_two_recordings_need_rec_id(tmp_path, capsys):
     assert "--ego: vehicle 2 is in recordings 1, 2; name one as REC:ID, e.g. 1:2" in line
     assert "--ego: no recording 3" in one_line_error(capsys, ["assess", "--recording", str(tmp_path), "--ego", "3:1"])
     scenes = load_scenes([str(tmp_path)])
-    chosen = assess.select(scenes, "2:1")
+    chosen = neighbours.select(scenes, "2:1")
     assert chosen.scene.recording.id == 2 and len(chosen.times) == 11
     assert {chosen.scene.tracks[k].id for k in chosen.rows[:, 1]} == {2, 3}
-    assert assess.select(scenes, "3").scene.recording.id == 2        # only recording 2 has a vehicle 3
+    assert neighbours.select(scenes, "3").scene.recording.id == 2        # only recording 2 has a vehicle 3
 
 
 def test_write_recording_refuses_a_folder_with_recordings(cutin, tmp_path, capsys):

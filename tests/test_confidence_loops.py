@@ -8,7 +8,7 @@ from test_assess import GRID as EVENT_GRID
 
 from predictor.confidence import Settings, Tracker
 from predictor.data.samples import load_scenes
-from scenarios import assess, beliefs, calibration, risk_loop
+from scenarios import assess, beliefs, calibration, neighbours, risk_loop
 from scenarios.cutin import CutIn
 from scenarios.event_recording import write_event
 from warpfrs import Axis, Grid
@@ -66,7 +66,7 @@ def cutin(tmp_path_factory):
 
 def test_event_loop_and_assess_with_a_fixed_belief_are_the_loops_without(cutin):
     event, scenes, ego, engine = cutin
-    selection = assess.select(scenes, str(ego))
+    selection = neighbours.select(scenes, str(ego))
     for confidence in (None, FIXED):
         loop = risk_loop.RiskLoop(engine, RecordingPredictor(), ("predicted",), confidence=confidence).run(event)
         found = assess.assess(selection, RecordingPredictor(), engine, ("predicted",), confidence=confidence)

@@ -21,14 +21,14 @@ from commonroad.scenario.trajectory import Trajectory  # noqa: E402
 from predictor.api import Predictor  # noqa: E402
 from predictor.data.commonroad.reading import read_scenario  # noqa: E402
 from predictor.data.samples import load_scenes  # noqa: E402
-from scenarios import assess, crime, risk_loop  # noqa: E402
+from scenarios import assess, crime, neighbours, risk_loop  # noqa: E402
 from warpfrs import Axis, Grid  # noqa: E402
 from warpfrs.cli import main  # noqa: E402
 from warpfrs.errors import InputError  # noqa: E402
 
 FIXTURE = os.path.join(os.path.dirname(__file__), "fixtures", "commonroad", "USA_US101-20_2_T-1_cut.xml")
 EGO, LEADER, BEHIND, ASIDE = 477, 472, 484, 476   # obstacle ids: the recorded ego, its leader, the car behind
-STEP = 21          # time step assessed: recording frame 22, t = 2.2 s, an assessment time of `assess.select`
+STEP = 21          # time step assessed: recording frame 22, t = 2.2 s, an assessment time of `neighbours.select`
 GHOST = 9001       # id of the ghost ego
 # coarse, for speed; the US-101 speeds (7-13 m/s here) on the vx axis
 GRID = Grid(Axis(-14.0, 10.0, 1.0, "grid.x"), Axis(-4.0, 4.0, 0.5, "grid.y"), Axis(0.0, 20.0, 0.8, "grid.vx"),
@@ -107,7 +107,7 @@ def project_assess(path: str, ego: int, predictor, engine, tmp_path) -> dict:
     ids = {t.id: key[(round(t.length, 2), round(t.width, 2), int(t.frame[0]))] for t in scenes[0].tracks}
     vid = next(k for k, o in ids.items() if o == ego)
     t = (STEP + 1) / 10
-    a = assess.assess(assess.select(scenes, f"1:{vid}", t, t), predictor, engine, ("predicted",))
+    a = assess.assess(neighbours.select(scenes, f"1:{vid}", t, t), predictor, engine, ("predicted",))
     assert np.all(a.row_times == t)
     return {ids[int(v)]: float(p) for v, p in zip(a.neighbour, a.p_col["predicted"])}
 

@@ -3,7 +3,7 @@ import os
 
 import numpy as np
 
-from scenarios import assess, execution
+from scenarios import assess_record, assess_text, assess_units, execution, neighbours
 from scenarios.approaches import parse_approaches
 from scenarios.commands.common import (
     add_approaches,
@@ -16,8 +16,8 @@ from scenarios.commands.common import (
 )
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
+from scenarios.plots import assess_figure
 from scenarios.sweep import write_json
-from scenarios.traffic_risk import REACH_X
 from warpfrs.cli import command_parser, flags_for
 from warpfrs.errors import InputError
 
@@ -25,8 +25,8 @@ from warpfrs.errors import InputError
 def register(sub, command: str, help: str) -> None:
     a = command_parser(sub, command, help)
     a.epilog = ("Every 0.2 s while the ego is observed with 2 s of recorded future, each neighbour in reach "
-                f"(another vehicle of its carriageway whose centre is within {REACH_X:g} m of the ego's along "
-                "the road, at most one lane aside, with 2 s of recorded history) gets its FRS and P_col against "
+                f"(another vehicle of its carriageway whose centre is within {neighbours.REACH_X:g} m of the ego's "
+                "along the road, at most one lane aside, with 2 s of recorded history) gets its FRS and P_col against "
                 "the ego's recorded future at t + 0.4 .. t + 2.0 s, per approach. A neighbour whose speed is "
                 "off the grid is skipped and counted. No neighbour in reach is not an error: the run says so "
                 "in one line and writes empty results.")
@@ -61,7 +61,7 @@ def run(args) -> int:
             scenes = execution.scenes(folders)
         except InputError as exc:
             raise InputError(f"--recording {exc}") from None
-        chosen = assess.egos(scenes, args.ego, args.start, args.stop)
+        chosen = neighbours.egos(scenes, args.ego, args.start, args.stop)
     drawn = bool(args.plot or args.rerun)
     if drawn and (len(chosen) > 1 or options.parallel or options.out is not None):
         raise InputError(f"--plot, --rerun: drawn here for one (recording, ego), not {len(chosen)}; drop --workers, "
@@ -70,12 +70,13 @@ def run(args) -> int:
     grid = select_grid(args.grid, np.concatenate([t.velocity for s in carriageways for t in scenes[s].tracks]))
     beliefs = confidence(args)
     recipes = models(args, grid, options)
-    units = assess.units(scenes, chosen, folders, recipes, args.start, args.stop, approaches, args.collision, beliefs)
+    units = assess_units.units(scenes, chosen, folders, recipes, args.start, args.stop, approaches, args.collision,
+                               beliefs)
     report = execution.Report({})
     result = None
     if drawn:
-        result = assess.evaluate(*units[0].args, keep_frs=bool(args.rerun), progress=True)
-        records = [assess.record(result)]
+        result = assess_units.evaluate(*units[0].args, keep_frs=bool(args.rerun), progress=True)
+        records = [assess_record.record(result)]
     else:
         config = {"command": "assess", "folders": folders, "from": args.start, "to": args.stop,
                   "approaches": approaches, "collision": args.collision, "grid": grid.as_dict(),
@@ -90,7 +91,7 @@ def run(args) -> int:
         write_assessment(path, result)
 
     return finish(report, "assess", options.out, [(args.json, lambda path: write_json(path, output)),
-                                                  (args.plot, lambda path: assess.figure(path, result)),
+                                                  (args.plot, lambda path: assess_figure(path, result)),
                                                   (args.rerun, recording)])
 
 
@@ -99,8 +100,8 @@ def _print_output(records: list, single: bool):
     if not records:
         return None
     if single:
-        print("\n".join(assess.describe(records[0])))
+        print("\n".join(assess_text.describe(records[0])))
         return records[0]
-    output = {"assessments": records, "summary": assess.totals(records)}
-    print("\n".join(assess.describe_totals(output["summary"])))
+    output = {"assessments": records, "summary": assess_record.totals(records)}
+    print("\n".join(assess_text.describe_totals(output["summary"])))
     return output
