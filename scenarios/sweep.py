@@ -45,13 +45,15 @@ from scenarios.scores import THRESHOLDS
 from warpfrs.errors import InputError
 from warpfrs.outputs import atomic_write
 
-PAPER_MEAN_LEAD = 0.76  # s
+PAPER_MEAN_LEAD = 0.76  # s, over the paper's 33 cut-ins: every pair of PAPER_V_EGOS x PAPER_V_DIFFS
+PAPER_V_EGOS = tuple(range(25, 36))   # m/s
+PAPER_V_DIFFS = (2, 3, 4)             # m/s
 FALSE_ALARM_BUDGET = 0.1
 SWEEP_THRESHOLDS = THRESHOLDS + (0.6, 0.7, 0.8, 0.9)
 TWIN_KINDS = {"aborted": aborted_twin, "wide_gap": wide_gap_twin}   # kind -> crash event -> twin event
 
 
-def cutin_events(v_egos=range(25, 36), v_diffs=(2, 3, 4)) -> list:
+def cutin_events(v_egos=PAPER_V_EGOS, v_diffs=PAPER_V_DIFFS) -> list:
     return [CutIn(v_ego=float(v), v_diff=float(d)) for v in v_egos for d in v_diffs]
 
 

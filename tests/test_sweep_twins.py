@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from fake_predictor import RecordingPredictor
 
 from scenarios import risk_loop, sweep
 from scenarios.cutin import AbortedCutIn, CutIn, aborted_twin, wide_gap_twin
@@ -150,22 +149,13 @@ def test_skipped_times_are_refused():
         sweep.warning_table([run(1.1, predicted=[0, .3, np.nan])], TWINS)
 
 
-@pytest.fixture
-def tiny_sweep(monkeypatch):
-    """`warpfrs sweep` on two events, the test double of the predictor and a coarse grid."""
-    from predictor.api import Predictor
-
-    make_engine = risk_loop.make_engine
-    monkeypatch.setattr(risk_loop, "make_engine", lambda device, grid=None: make_engine(device, COARSE))
-    monkeypatch.setattr(Predictor, "load", classmethod(lambda cls, *args, **kwargs: RecordingPredictor()))
-    quick = [CutIn(v_ego=31.0, v_diff=3.0, gap=10.0, t_cross=3.0), CutIn(v_ego=30.0, v_diff=4.0, gap=10.0, t_cross=3.0)]
-    monkeypatch.setattr(sweep, "cutin_events", lambda: quick)   # crashes at 3.0 and 2.93 s: 15 assessments each
-
-
-def test_cli_sweep_writes_the_twins(tiny_sweep, tmp_path, capsys):
+def test_cli_sweep_writes_the_twins(tmp_path, capsys):
+    """`warpfrs sweep` on two events (its other cars at 27 and 28 m/s) and the shipped predictor, on a coarse grid."""
     out = {name: str(tmp_path / name) for name in ("sweep.json", "sweep.png", "twins.png")}
+    (tmp_path / "grid.json").write_text(json.dumps(COARSE.as_dict()))
     argv = ["sweep", "--device", "cpu", "--markov-init", "zero", "--json", out["sweep.json"],
-            "--plot", out["sweep.png"], "--plot-twins", out["twins.png"]]
+            "--plot", out["sweep.png"], "--plot-twins", out["twins.png"], "--grid", str(tmp_path / "grid.json"),
+            "--v-egos", "30,31", "--v-diffs", "3"]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "2 events and 4 twins" in printed and "lead over markov at matched thresholds" in printed

@@ -60,6 +60,10 @@ def _sweep_parser(s) -> None:
     s.add_argument("--plot-twins", help="write the mean warning time against the share of twins alarmed, a point "
                                         "per threshold and a curve per approach, to OUT.png (needs --twins; "
                                         "--plot keeps the warning time per event)")
+    for flag, values, what in (("--v-egos", sweep.PAPER_V_EGOS, "ego speeds"),
+                               ("--v-diffs", sweep.PAPER_V_DIFFS, "ego speed minus the other car's")):
+        text = ",".join(map(str, values))
+        s.add_argument(flag, default=text, help=f"{what}, m/s, every pair one event (default {text}: the paper's)")
     add_execution_args(s)
     s.set_defaults(func=_sweep)
 
@@ -185,9 +189,14 @@ def _sweep(args) -> int:
             raise InputError("--plot-twins: needs the twins (drop --no-twins)")
         check_output(args.plot_twins, "--plot-twins", ".png")
     inits = ("zero", "measured") if args.markov_init == "both" else (args.markov_init,)
-    events = sweep.cutin_events()
+    v_egos, v_diffs = _numbers(args.v_egos, "--v-egos"), _numbers(args.v_diffs, "--v-diffs")
+    try:
+        events = sweep.cutin_events(v_egos, v_diffs)
+    except InputError as exc:
+        raise InputError(f"--v-egos, --v-diffs: {exc}") from None
+    paper = (v_egos, v_diffs) == (list(sweep.PAPER_V_EGOS), list(sweep.PAPER_V_DIFFS))
     return _run_sweep(args, events, inits, f"cut-in sweep ({len(events)} events)", "v_ego", "v_diff",
-                      grid=select_grid(args.grid), paper_lead=sweep.PAPER_MEAN_LEAD,
+                      grid=select_grid(args.grid), paper_lead=sweep.PAPER_MEAN_LEAD if paper else None,
                       twins=sweep.twin_events(events) if args.twins else ())
 
 
