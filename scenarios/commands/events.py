@@ -56,7 +56,8 @@ def _sweep_parser(s) -> None:
                         "short of the marking; the same cut-in with the ego 1 s behind the other car when the "
                         "boxes begin to overlap laterally) at the event's assessment times, every time of every "
                         "run, and report the warning time at matched false alarms (default on; --no-twins: the "
-                        "20%% crossings only, each approach stopping at its first unless --rerun)")
+                        f"first alarms ({RULE.replace('%', '%%')}) only, each approach stopping at its first "
+                        "unless --rerun)")
     s.add_argument("--plot-twins", help="write the mean warning time against the share of twins alarmed, a point "
                                         "per threshold and a curve per approach, to OUT.png (needs --twins; "
                                         "--plot keeps the warning time per event)")

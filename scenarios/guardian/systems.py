@@ -10,12 +10,14 @@
   over the K steps and combined over the vehicles as 1 - prod_v (1 - P_col,v), on the zero-start
   Markov baseline or the predictor's mixture (``scenarios.approaches``). At or above the
   threshold it takes the lowest-risk plan of ``candidates.candidate_set`` (the gentlest, by
-  ``Maneuver.cost``, of those within ``TIE`` of the lowest risk); below it hands back.
+  ``Maneuver.cost``, of those within ``TIE`` of the lowest risk); below it hands back (the alarm
+  rule of ``scenarios.alarm`` at the threshold).
 """
 from dataclasses import dataclass
 
 import numpy as np
 
+from scenarios.alarm import alarms
 from scenarios.guardian import candidates as plans
 from scenarios.guardian.episodes import LANE_WIDTH, LANES
 from scenarios.guardian.observe import to_road
@@ -145,7 +147,8 @@ class RiskGuardian:
 
     @staticmethod
     def triggered(value, threshold) -> bool:
-        return value >= threshold
+        """The alarm rule of ``scenarios.alarm``."""
+        return bool(alarms(value, threshold))
 
     def act(self, world, history, value) -> Decision:
         """The lowest-risk candidate."""
