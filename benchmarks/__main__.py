@@ -7,8 +7,8 @@ import argparse
 import sys
 
 from benchmarks.bench import run_bench
-from warpfrs.cli import add_device
 from warpfrs.errors import InputError
+from warpfrs.options import add_device
 from warpfrs.outputs import check_output
 
 COUNTS = ("steps", "repeat", "vehicles")  # options that must be at least 1

@@ -2,8 +2,8 @@
 import argparse
 import json
 
-from warpfrs.cli import add_device, command_parser, flags_for
 from warpfrs.errors import InputError
+from warpfrs.options import add_device, command_parser, flags_for
 from warpfrs.outputs import atomic_write, check_output
 
 MODEL_NAMES = ("lc-lstm", "a-lstm", "cs-lstm")  # = predictor.models.MODELS, without importing torch

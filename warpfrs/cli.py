@@ -6,13 +6,12 @@ Every handler returns an exit status. A user mistake (`InputError`, a missing fi
 with status 2 and one line on stderr, never a traceback and never a partial output file.
 """
 import argparse
-import contextlib
 import importlib
 import sys
 
 from warpfrs import __version__
-from warpfrs.collision import MODES
 from warpfrs.errors import InputError
+from warpfrs.options import add_device, command_parser
 
 # command -> (module whose `register(sub, command, help)` adds its parser, one-line help)
 COMMANDS = {
@@ -30,37 +29,6 @@ COMMANDS = {
     "guard": ("scenarios.commands.guard",
               "safety systems in closed loop: crashes against false interventions (none, TTC, Markov, predicted)"),
 }
-DEVICE_HELP = "auto | cpu | cuda | cuda:N (default auto: CUDA when present)"
-
-
-def command_parser(sub, command: str, help: str) -> argparse.ArgumentParser:
-    """The parser of one command, with `help` as its one line in `warpfrs --help` and its description."""
-    return sub.add_parser(command, help=help.replace("%", "%%"), description=help)
-
-
-@contextlib.contextmanager
-def flags_for(*names):
-    """Inside, an InputError about a library parameter in `names` ("v_diff: must be ...") is
-    re-raised naming the command-line flag that set it ("--v-diff: must be ...")."""
-    try:
-        yield
-    except InputError as exc:
-        key, sep, rest = str(exc).partition(": ")
-        if sep and key in names:
-            raise InputError(f"--{key.replace('_', '-')}: {rest}") from None
-        raise
-
-
-def add_collision(parser) -> None:
-    """The `--collision` option of every command that scores P_col."""
-    parser.add_argument("--collision", default="product", choices=MODES,
-                        help="product: the paper's 1 - prod(1 - P_k) (default); first_hit: overlapping mass "
-                             "absorbed step by step, the exact probability of a first overlap")
-
-
-def add_device(parser) -> None:
-    """The `--device` option every command that runs kernels or models shares."""
-    parser.add_argument("--device", default="auto", help=DEVICE_HELP)
 
 
 def cmd_propagate(args) -> int:

@@ -4,7 +4,7 @@ Handlers import heavy packages lazily.
 """
 import argparse
 
-from warpfrs.cli import command_parser
+from warpfrs.options import command_parser
 
 
 def register(sub, command: str, help: str):

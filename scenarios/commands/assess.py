@@ -18,8 +18,8 @@ from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
 from scenarios.plots import assess_figure
 from scenarios.sweep import write_json
-from warpfrs.cli import command_parser, flags_for
 from warpfrs.errors import InputError
+from warpfrs.options import command_parser, flags_for
 
 
 def register(sub, command: str, help: str) -> None:

@@ -5,9 +5,9 @@ import os
 from scenarios import execution
 from scenarios.approaches import MARKOV_STARTS
 from scenarios.risk_loop import Models, RiskLoop
-from warpfrs.cli import add_collision, add_device
 from warpfrs.device import resolve_device
 from warpfrs.errors import InputError
+from warpfrs.options import add_collision, add_device
 from warpfrs.outputs import check_output
 
 CONFIDENCE = "off"  # --confidence's default: the better calibrated on held-out data (docs/confidence.md)

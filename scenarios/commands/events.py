@@ -22,8 +22,8 @@ from scenarios.grids import select_grid
 from scenarios.playback import check_render, render
 from scenarios.plots import event_figure, sweep_figure, twins_figure
 from scenarios.rearend import RearEnd
-from warpfrs.cli import command_parser, flags_for
 from warpfrs.errors import InputError
+from warpfrs.options import command_parser, flags_for
 from warpfrs.outputs import check_output
 
 

@@ -10,8 +10,8 @@ from scenarios.guardian.episodes import draw
 from scenarios.guardian.run import parse_plan, summarize, units
 from scenarios.guardian.systems import DEFAULT_THRESHOLDS, SYSTEMS
 from scenarios.sweep import write_json
-from warpfrs.cli import add_device, command_parser, flags_for
 from warpfrs.errors import InputError
+from warpfrs.options import add_device, command_parser, flags_for
 from warpfrs.values import integer
 
 HAZARDS, CLEAN = 6, 3   # default episodes: what this 2-core CPU runs in about 20 minutes (docs/guard.md)

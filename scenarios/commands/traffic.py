@@ -9,8 +9,8 @@ from scenarios.alarm import RULE
 from scenarios.commands.common import add_common_args, check_outputs, loop
 from scenarios.sweep import write_json
 from scenarios.traffic_risk import pairs_of, run_pairs
-from warpfrs.cli import command_parser
 from warpfrs.errors import InputError
+from warpfrs.options import command_parser
 
 
 def register(sub, command: str, help: str) -> None:
