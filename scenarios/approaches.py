@@ -27,12 +27,12 @@ MARKOV_STARTS = {"markov": "zero", "markov_measured": "measured"}  # approach ->
 BATCH = 64  # vehicles (or ghosts) per real-time call
 
 
-def parse_approaches(text: str) -> tuple:
-    """`"predicted,markov"` -> ("predicted", "markov"); InputError for an unknown or empty list."""
+def parse_approaches(text: str, allowed=APPROACHES) -> tuple:
+    """`"predicted,markov"` -> ("predicted", "markov"); InputError for an empty list or a name not in `allowed`."""
     names = tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
-    unknown = [n for n in names if n not in APPROACHES]
+    unknown = [n for n in names if n not in allowed]
     if not names or unknown:
-        raise InputError(f"approaches: expected a comma-separated list of {', '.join(APPROACHES)}, got {text!r}")
+        raise InputError(f"approaches: expected a comma-separated list of {', '.join(allowed)}, got {text!r}")
     return names
 
 

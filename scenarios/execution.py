@@ -1,8 +1,9 @@
-"""The execution layer of the commands that loop over independent units (`calibrate`, `assess`, `sweep`).
+"""The execution layer of the commands that loop over independent units (`calibrate`, `sequences`,
+`assess`, `sweep`).
 
 A **unit** is a module-level function of picklable arguments that returns a small JSON-able dict:
-a chunk of vehicle-times of `calibrate`, a (recording, ego) of `assess`, a crash event and its
-twins of `sweep`. `run` runs a command's units
+a chunk of vehicle-times of `calibrate`, a recorded lane change of `sequences`, a (recording, ego)
+of `assess`, a crash event and its twins of `sweep`. `run` runs a command's units
 
 - serially in this process (the default; nothing beyond the command's own imports is loaded),
 - on all local cores (`--workers N`: a local Dask cluster of N worker processes of one thread each),

@@ -13,7 +13,8 @@ Event figure:
 
 Sweep figure: the warning time (crash time minus the first alarm at 20%) per event and approach.
 
-Twins figure (`warpfrs sweep --plot-twins`): per approach and alarm threshold, the mean warning time
+Twins figure (`warpfrs sweep --plot-twins`, and `warpfrs sequences --plot` with collision and near-miss
+ghosts for crashes and twins): per approach and alarm threshold, the mean warning time
 on the crash events (s) against the share of near-miss twins alarmed (%), a point per threshold
 (labelled with it, and with the share of crashes warned when not all are), the false-alarm budget
 and each approach's matched threshold (the smallest within the budget, star); definitions in
@@ -33,11 +34,11 @@ from scenarios.assess_text import count
 from scenarios.risk_loop import DT, EVERY
 
 MIN_SHOWN = 0.01
-LABELS = {"predicted": "prediction-based (ours)", "markov": "Markov baseline (zero input)",
-          "markov_measured": "Markov baseline (measured input)"}
-STYLES = {"predicted": "o-", "markov": "s--", "markov_measured": "^:"}
+LABELS = {"predicted": "prediction-based (ours)", "predicted_confidence": "prediction-based, confidence-aware",
+          "markov": "Markov baseline (zero input)", "markov_measured": "Markov baseline (measured input)"}
+STYLES = {"predicted": "o-", "predicted_confidence": "D-.", "markov": "s--", "markov_measured": "^:"}
 COLOURS = {"ego": "tab:blue", "other": "tab:red",                          # boxes
-           "predicted": "C0", "markov": "C1", "markov_measured": "C2"}    # P_col lines
+           "predicted": "C0", "predicted_confidence": "C4", "markov": "C1", "markov_measured": "C2"}    # P_col lines
 SWEEP_KEYS = {"v_ego": ("ego speed", "m/s"), "v_diff": ("ego speed minus the other car's", "m/s"),
               "v_lead": ("leader speed", "m/s"), "gap": ("gap, centre to centre", "m"),
               "decel": ("leader's deceleration", "m/s²")}
@@ -206,16 +207,17 @@ def reliability_figure(path: str, summaries: dict, title: str):
     return fig
 
 
-def twins_figure(path: str, record: dict, title: str):
+def twins_figure(path: str, record: dict, title: str, crashes: str = "crashes", twins: str = "twins"):
     """Write the mean warning time against the twins' false-alarm share of a sweep ``record`` (its
     ``warning_vs_false_alarm``, ``false_alarm_budget`` and ``matched_threshold``) to the PNG ``path``,
-    a curve per approach, a point per threshold. Returns the figure."""
+    a curve per approach, a point per threshold; ``crashes`` and ``twins`` name the two kinds of runs
+    (`warpfrs sequences`: collision and near-miss ghosts). Returns the figure."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 5.5), layout="constrained")
     ax = fig.subplots()
     budget = record["false_alarm_budget"]
-    ax.axvspan(-2, 100 * budget, color="0.92", zorder=0, label=f"false-alarm budget ({budget:.0%} of the twins)")
+    ax.axvspan(-2, 100 * budget, color="0.92", zorder=0, label=f"false-alarm budget ({budget:.0%} of the {twins})")
     for n, (name, rows) in enumerate(record["warning_vs_false_alarm"].items()):
         shown = [r for r in rows if r["mean_warning_time"] is not None]   # thresholds that warn of a crash
         x = [100 * r["false_alarm_share"] for r in shown]                 # %
@@ -233,9 +235,9 @@ def twins_figure(path: str, record: dict, title: str):
             ax.annotate(", ".join(names), point, textcoords="offset points", xytext=(6, 4 - 10 * n), fontsize=7,
                         color=COLOURS[name])
     ax.set_xlim(-2, 102)
-    ax.set_xlabel("twins alarmed: false-alarm share (%), P_col >= threshold at any assessment time")
-    ax.set_ylabel("mean warning time on the warned crashes (s)")
-    ax.set_title(f"{title}: warning time against false alarms on the twins\n"
+    ax.set_xlabel(f"{twins} alarmed: false-alarm share (%), P_col >= threshold at any assessment time")
+    ax.set_ylabel(f"mean warning time on the warned {crashes} (s)")
+    ax.set_title(f"{title}: warning time against false alarms on the {twins}\n"
                  f"a point per alarm threshold; star: the smallest threshold within {budget:.0%}", fontsize=10)
     ax.legend(fontsize=8, loc="best")
     fig.savefig(path, dpi=DPI)

@@ -237,18 +237,19 @@ def matched_thresholds(table: dict, twins: int, budget: float = FALSE_ALARM_BUDG
             for name, rows in table.items()}
 
 
-def matched_leads(crashes, matched: dict) -> dict:
-    """Markov approach -> {"lead": s or None, "events": warned by both} at the ``matched`` thresholds."""
+def matched_leads(crashes, matched: dict, ours: str = "predicted") -> dict:
+    """Every other approach -> {"lead": s or None, "events": warned by both}: how much earlier ``ours``
+    warns at the ``matched`` thresholds."""
     out = {}
     for name, threshold in matched.items():
-        if name == "predicted":
+        if name == ours:
             continue
         leads = []
-        if threshold is not None and matched["predicted"] is not None:
+        if threshold is not None and matched[ours] is not None:
             for r in crashes:
-                ours, theirs = first_alarm(r, "predicted", matched["predicted"]), first_alarm(r, name, threshold)
-                if ours is not None and theirs is not None:
-                    leads.append(theirs - ours)
+                mine, theirs = first_alarm(r, ours, matched[ours]), first_alarm(r, name, threshold)
+                if mine is not None and theirs is not None:
+                    leads.append(theirs - mine)
         out[name] = {"lead": _round(np.mean(leads), 3) if leads else None, "events": len(leads)}
     return out
 
@@ -263,16 +264,10 @@ def twins_record(pairs, twin_pairs, budget: float = FALSE_ALARM_BUDGET) -> dict:
             "false_alarm_budget": budget, "matched_threshold": matched, "matched_lead": matched_leads(crashes, matched)}
 
 
-def format_twins(record: dict) -> str:
-    """The printed lines of ``twins_record``: the table, the matched thresholds and leads."""
-    def percent(value):
-        return "n/a" if value is None else f"{value:.0%}"
-
+def format_warning_table(record: dict) -> list:
+    """The printed lines of a record's ``warning_vs_false_alarm`` table and its matched thresholds."""
     table, names = record["warning_vs_false_alarm"], list(record["warning_vs_false_alarm"])
-    kinds = sorted({t["kind"] for t in record["twins"]})
-    lines = [f"  {len(record['twins'])} twins ({', '.join(kinds)}); per approach: mean warning time over the "
-             "warned crashes, share warned, share of twins alarmed (P_col >= threshold)",
-             "  threshold " + "".join(f"{n:>26}" for n in names)]
+    lines = ["  threshold " + "".join(f"{n:>26}" for n in names)]
     for rows in zip(*table.values()):
         cells = []
         for row in rows:
@@ -280,12 +275,28 @@ def format_twins(record: dict) -> str:
             cells.append(f"{when} {row['warned_share']:5.0%} {row['false_alarm_share']:5.0%}")
         lines.append(f"  {rows[0]['threshold']:>9.0%} " + "".join(f"{c:>26}" for c in cells))
     budget = percent(record["false_alarm_budget"])
-    lines.append(f"  matched threshold (the smallest with at most {budget} of the twins alarmed): "
+    lines.append(f"  matched threshold (the smallest with at most {budget} alarmed): "
                  + ", ".join(f"{n} {percent(t)}" for n, t in record["matched_threshold"].items()))
-    for name, lead in record["matched_lead"].items():
-        text = "n/a" if lead["lead"] is None else f"{lead['lead']:+.2f} s ({lead['events']} events warned by both)"
-        lines.append(f"  lead over {name} at matched thresholds: {text}")
-    return "\n".join(lines)
+    return lines
+
+
+def format_leads(leads: dict, ours: str = "predicted") -> list:
+    """The printed lines of ``matched_leads``."""
+    return [f"  {ours} lead over {name} at matched thresholds: "
+            + ("n/a" if lead["lead"] is None else f"{lead['lead']:+.2f} s ({lead['events']} warned by both)")
+            for name, lead in leads.items()]
+
+
+def percent(value) -> str:
+    return "n/a" if value is None else f"{value:.0%}"
+
+
+def format_twins(record: dict) -> str:
+    """The printed lines of ``twins_record``: the table, the matched thresholds and leads."""
+    kinds = sorted({t["kind"] for t in record["twins"]})
+    lines = [f"  {len(record['twins'])} twins ({', '.join(kinds)}); per approach: mean warning time over the "
+             "warned crashes, share warned, share of twins alarmed (P_col >= threshold)"]
+    return "\n".join(lines + format_warning_table(record) + format_leads(record["matched_lead"]))
 
 
 def write_json(path: str, record: dict) -> None:

@@ -24,6 +24,8 @@ COMMANDS = {
     "traffic": ("scenarios.commands.traffic", "false alarms: the loop over every ego/neighbour pair of a recording"),
     "calibrate": ("scenarios.commands.calibrate",
                   "is P_col a probability? ghost egos on recordings: Brier, ECE, reliability"),
+    "sequences": ("scenarios.commands.sequences",
+                  "recorded lane changes into ghost egos: warning time against near misses alarmed, per approach"),
     "assess": ("scenarios.commands.assess",
                "the risk loop on a recording: P_col of every neighbour of one recorded ego"),
     "guard": ("scenarios.commands.guard",

@@ -15,18 +15,19 @@ OUTPUTS = {"json": (".json", "write the results to OUT.json"), "plot": (".png", 
            "rerun": (".rrd", "write a Rerun recording OUT.rrd (open with `rerun OUT.rrd`)")}
 
 
-def add_common_args(p, outputs=tuple(OUTPUTS)) -> None:
-    """--device, --collision, the output flags `outputs` (keys of OUTPUTS), the predictor's checkpoints."""
+def add_common_args(p, outputs=tuple(OUTPUTS), confidence: str = CONFIDENCE) -> None:
+    """--device, --collision, the output flags `outputs` (keys of OUTPUTS), the predictor's checkpoints,
+    --confidence (default `confidence`)."""
     add_device(p)
     add_collision(p)
     for flag in outputs:
         p.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
     p.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
     p.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
-    p.add_argument("--confidence", default=CONFIDENCE, metavar="on|off|FILE.json",
+    p.add_argument("--confidence", default=confidence, metavar="on|off|FILE.json",
                    help="weight the predicted mixtures by each vehicle's belief over the predictor's spread, "
                         "updated from its observed motion; FILE.json: other settings (scales, prior, memory, "
-                        f"weight) (docs/confidence.md; default {CONFIDENCE})")
+                        f"weight) (docs/confidence.md; default {confidence})")
 
 
 def confidence(args):
