@@ -78,12 +78,20 @@ def guardian():
     return systems.RiskGuardian("predicted", approaches, RecordingPredictor(left_ay=0.8))
 
 
-def test_the_guardian_takes_the_lowest_risk_candidate(guardian):
+def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian, tmp_path):
+    import rerun as rr
+
+    from scenarios.guardian.recording import write_episode
+
     out = run_episode(CRASHING_CUTIN, guardian, (0.05,), keep_frames=True)[0]
     chosen = [f["decision"] for f in out.frames if f["decision"].plans is not None]
     assert chosen
     for d in chosen:
         assert d.value >= 0.05 and d.risks[d.chosen] <= d.risks.min() + systems.TIE
+    write_episode(str(tmp_path / "g.rrd"), CRASHING_CUTIN, "predicted", 0.05, out.frames)
+    entities = {c.entity_path for c in rr.chunk.RrdReader(str(tmp_path / "g.rrd")).stream().to_chunks()}
+    key = CRASHING_CUTIN.key
+    assert {f"/{key}/world/{e}" for e in ("candidates", "chosen", "ego")} | {f"/{key}/value/nominal"} <= entities
     calm = [f["decision"] for f in out.frames if f["decision"].plans is None]
     assert all(d.value < 0.05 for d in calm)
 
@@ -136,3 +144,11 @@ def test_the_command_writes_a_row_per_system_and_threshold(tmp_path, capsys):
         assert row["crashes"] in (0, 1) and row["false_interventions_per_100km"] >= 0.0
     assert main(["guard", "--systems", "ttc", "--rerun", str(tmp_path / "x.rrd"), "--device", "cpu"]) == 2
     assert "--rerun" in capsys.readouterr().err
+
+
+def test_choose_takes_the_gentlest_of_the_lowest_risks():
+    maneuvers = [plans.Maneuver(-9.0, 1, 2.0), plans.Maneuver(-2.0, 1, 2.0), plans.Maneuver(0.0, 0, 2.0),
+                 plans.Maneuver(0.0, 1, 2.0)]
+    risks = np.array([0.0, 0.0005, 0.0, 0.3])
+    assert systems.choose(risks, maneuvers, 1) == 1          # within TIE of the lowest, the least braking
+    assert systems.choose(np.array([0.2, 0.1, 0.05, 0.3]), maneuvers, 1) == 2

@@ -1,5 +1,6 @@
 """The scenario commands of `warpfrs`, one module per command family: `events` (cutin, rearend,
-sweep), `assess`, `calibrate`, `sequences`, `traffic`; `common` holds the options and model recipes they share.
+sweep), `assess`, `calibrate`, `sequences`, `traffic`, `guard`; `common` holds the options and model
+recipes they share.
 
 Imports are at the top of each module except three that take seconds each and serve only some runs
 or only after the inputs are checked: `predictor.api` (torch), `scenarios.rerun_log` (rerun-sdk)

@@ -14,7 +14,7 @@ from warpfrs.errors import InputError
 from warpfrs.options import add_device, command_parser, flags_for
 from warpfrs.values import integer
 
-HAZARDS, CLEAN = 6, 3   # default episodes: what this 2-core CPU runs in about 20 minutes (docs/guard.md)
+HAZARDS, CLEAN = 4, 2   # default episodes: what this 2-core CPU runs in about 20 minutes (docs/guard.md)
 
 
 def register(sub, command: str, help: str) -> None:

@@ -27,8 +27,7 @@ AEB_DECEL = plans.HARDEST_BRAKE  # m/s^2, the TTC rule's braking
 MERGING_SPEED = 0.3              # m/s toward the ego's lane, what makes a car in the next lane a merging one
 TIE = 1e-3                       # risks this close to the lowest count as equal
 SYSTEMS = ("none", "ttc", "markov", "predicted")
-DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 1.5, 2.0, 3.0, 4.0),
-                      "markov": (0.05, 0.1, 0.2, 0.4, 0.6, 0.8), "predicted": (0.05, 0.1, 0.2, 0.4, 0.6, 0.8)}
+DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 2.0, 3.0), "markov": (0.1, 0.3, 0.6), "predicted": (0.1, 0.3, 0.6)}
 
 
 @dataclass
