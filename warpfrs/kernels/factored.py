@@ -85,6 +85,16 @@ def run_cell(S: Sources, b: int, t: int, axis: int, run: int):
     return rx + S.x_start[b, ivx], ry + S.y_start[b, ivy], ivx, ivy, rx, ry
 
 
+@wp.func
+def run_thread(S: Sources, runs: wp.array(dtype=int), A: Absorb, t: int, axis: int, run: int):
+    """Thread t of a launch over runs of `run` cells along position axis `axis` of the regions S
+    (runs: their prefix sums over the vehicles): its vehicle b, the table row of b's frame drift
+    along that axis' velocity, and `run_cell`'s (ix, iy, ivx, ivy, rx, ry)."""
+    b = batch_member(runs, t)
+    ix, iy, ivx, ivy, rx, ry = run_cell(S, b, t - runs[b], axis, run)
+    return b, A.frame[b][axis], ix, iy, ivx, ivy, rx, ry
+
+
 def run_counts(n: np.ndarray, run: int, axis: int) -> np.ndarray:
     """Threads per region of the factored step: its cells (n: (..., 4)), in runs of `run` along
     position axis `axis`."""
@@ -176,13 +186,13 @@ def _lateral_parts(n_ax: int, branchless: bool, run: int, types: tuple) -> tuple
                      plane: int, top: int, iy: int, sb: int, off: int, held: bool) -> line_t:
         """p at y = iy - off - 1 + i (i = 0..run) of source velocity cell sb on the x row that
         starts at flat index `row` (y stride `plane`); 0 outside vehicle b's source region."""
-        first = src.y_start[b, sb]
+        y0 = src.y_start[b, sb]
         line = line_t()
         if wp.static(branchless) or held:
             for i in range(run + 1):
                 sy = iy - off - 1 + i
                 value = p[row + wp.clamp(sy, 0, top) * plane + sb]
-                line[i] = wp.where(held and sy >= first and sy < first + n[1], value, 0.0)
+                line[i] = wp.where(held and sy >= y0 and sy < y0 + n[1], value, 0.0)
         return line
 
     @wp.func
@@ -244,9 +254,7 @@ def _lateral(module: str, n_ax: int, n_ay: int, branchless: bool, run: int, type
         if wp.static(run > 1):
             if t >= runs[runs.shape[0] - 1]:
                 return
-        b = batch_member(runs, t)
-        fy = A.frame[b][1]  # the table row of vehicle b's frame drift
-        ix, iy, ivx, ivy, rx, ry = run_cell(mid, b, t - runs[b], 1, run)
+        b, fy, ix, iy, ivx, ivy, rx, ry = run_thread(mid, runs, A, t, 1, run)
         ix = wp.min(ix, L.n[0] - 1)
         lo = src.lo[b]  # the source region's bounds (x and vx hold by construction)
         n = src.n[b]
@@ -330,13 +338,11 @@ def _longitudinal(module: str, n_ax: int, branchless: bool, run: int, types: tup
         if wp.static(run > 1):
             if t >= runs[runs.shape[0] - 1]:
                 return
-        b = batch_member(runs, t)
-        fx = A.frame[b][0]  # the table row of vehicle b's frame drift
-        ix, iy, ivx, ivy, rx, _ = run_cell(dst, b, t - runs[b], 0, run)
+        b, fx, ix, iy, ivx, ivy, rx, _ = run_thread(dst, runs, A, t, 0, run)
         width = dst.n[b][0]
         totals = runs_t()
         stuck = z[b, k, ivx * L.n[3] + ivy] <= 0.0  # loaded here, tested after the loop's loads
-        first = mid.offsets[b]
+        mid_start = mid.offsets[b]
         columns = h.shape[0] / n_ax
         lo = mid.lo[b]  # the mid region's bounds (y and vy hold by construction)
         n = mid.n[b]
@@ -344,7 +350,7 @@ def _longitudinal(module: str, n_ax: int, branchless: bool, run: int, types: tup
         for a in range(n_ax):
             move = vx_moves[fx, a, ivx]
             share = vx_shares[fx, a, ivx]
-            base = a * columns + first
+            base = a * columns + mid_start
             sa = move[0]
             held = share[0] + share[1] > 0.0 and sa >= lo[2] and sa < lo[2] + n[2]
             totals = gather(totals, longitudinal_line(h, base, mid, b, lo, n, ix, ry, ivy, sa, move[1], held),

@@ -5,7 +5,7 @@ by a gather: `lines` tabulates where the cells of each road pair, (x, vx) and (y
 mass from under each input row (at most 2 x 2 sources, among the pairs that hold mass), `step` has
 one thread per target cell that sums its sources for every input and scores or absorbs the cell
 against the ego, and `mix_region` mixes the cells that hold mass before the next move (the mix of
-`kernels/markov.py`); no atomics but the collision sums, every slot written once.
+`kernels/markov_mix.py`); no atomics but the collision sums, every slot written once.
 """
 import warp as wp
 
@@ -21,7 +21,7 @@ from warpfrs.kernels.lattice import (
     row_start,
     velocity_rows,
 )
-from warpfrs.kernels.markov import per_shape
+from warpfrs.kernels.markov_mix import per_shape
 
 wp.set_module_options({"enable_backward": False})
 
@@ -128,11 +128,11 @@ def load_line(lines: Lines, b: int, r: int, stuck_cells: int):
 
 @wp.func
 def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, keep: bool, src: Sources, b: int,
-           first: int, ix: int, iy: int, ivx: int, ivy: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float),
+           base: int, ix: int, iy: int, ivx: int, ivy: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float),
            stuck_cells: int) -> float:
     """Write store[u * planes + cell], for every input u, with the mass that the move brings to
     cell (ix, iy, ivx, ivy) under u from vehicle b's previous region `src` (whose slots start at
-    `first`), or 0 where not `keep`; returns the cell's total. The sources come from the move's
+    `base`), or 0 where not `keep`; returns the cell's total. The sources come from the move's
     `Lines` X and Y. Sources in velocity cells that cannot move (N = 0; stuck_cells: whether the
     grid has any) keep their mass, so the cell gets its own where it is such a cell."""
     n_ax = L.n_a[0]
@@ -140,7 +140,7 @@ def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, kee
     own = int(-1)
     if stuck_cells != 0:
         if norm[0, ivx * L.n[3] + ivy] <= 0.0 and in_row(src, b, 0, ix, ivx) and in_row(src, b, 1, iy, ivy):
-            own = first + region_slot(src, b, ix, iy, ivx, ivy)
+            own = base + region_slot(src, b, ix, iy, ivx, ivy)
     x_pairs = L.n[0] * L.n[2]
     y_pairs = L.n[1] * L.n[3]
     x_pair = ix * L.n[2] + ivx
@@ -163,7 +163,7 @@ def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, kee
                 for i in range(count_x):
                     for j in range(count_y):
                         if stuck_cells == 0 or norm[0, vel_x[i] * L.n[3] + vel_y[j]] > 0.0:
-                            value += weight_x[i] * weight_y[j] * store[plane + first + part_x[i] + part_y[j]]
+                            value += weight_x[i] * weight_y[j] * store[plane + base + part_x[i] + part_y[j]]
             if own >= 0:
                 value += store[plane + own]
             total += value
@@ -173,13 +173,13 @@ def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, kee
 
 @wp.kernel
 def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: int, src: Sources, dst: Sources,
-         src_first: int, dst_first: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float), stuck_cells: int,
+         src_base: int, dst_base: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float), stuck_cells: int,
          start: wp.array(dtype=int), mass: wp.array2d(dtype=float), occupied_x: wp.array3d(dtype=int),
          occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int), A: Absorb, first_hit: int,
          summary: wp.array2d(dtype=wp.float64)):
     """Step k of the real-time path for B vehicles: one thread per cell of the step's regions
     `dst` (threads past them, of a fixed capacity, do nothing). The chain is stored input major,
-    store[u * planes + slot], each step's regions from slot src_first (k - 1) / dst_first (k) on,
+    store[u * planes + slot], each step's regions from slot src_base (k - 1) / dst_base (k) on,
     vehicle b's from there plus the regions' offsets[b].
 
     k = 0 places the initial mass (mass[b, c]: the c-th cell of b's region) on input start[b];
@@ -195,7 +195,7 @@ def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: i
     b = batch_member(dst.offsets, t)
     c = t - dst.offsets[b]
     ix, iy, ivx, ivy = region_cell(dst, b, c)
-    cell = dst_first + t
+    cell = dst_base + t
     hit = k > 0 and absorbs(L, A, b, k, ix, iy)
     keep = not (hit and first_hit != 0)
     total = float(0.0)
@@ -204,7 +204,7 @@ def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: i
         for u in range(L.n_a[0] * L.n_a[1]):
             store[u * planes + cell] = wp.where(u == start[b], total, 0.0)
     else:
-        total = gather(L, store, planes, cell, keep, src, b, src_first + src.offsets[b], ix, iy, ivx, ivy, X, Y,
+        total = gather(L, store, planes, cell, keep, src, b, src_base + src.offsets[b], ix, iy, ivx, ivy, X, Y,
                        norm, stuck_cells)
     if hit and total > 0.0:
         wp.atomic_add(summary, b, k - 1, wp.float64(total))
@@ -226,11 +226,11 @@ def region_marginal(L: Lattice, store: wp.array(dtype=float), planes: int, regio
     ivx, ivy, x0, y0, held = velocity_rows(L, region, r, v)
     if not held:
         return
-    first = step_starts[k] + offsets[k, b] + region_slot(region, r, x0, y0, ivx, ivy)
+    base = step_starts[k] + offsets[k, b] + region_slot(region, r, x0, y0, ivx, ivy)
     n = region.n[r]
     for rx in range(wp.min(n[0], L.n[0] - x0)):
         for ry in range(wp.min(n[1], L.n[1] - y0)):
-            slot = first + (rx * n[1] + ry) * n[2] * n[3]
+            slot = base + (rx * n[1] + ry) * n[2] * n[3]
             total = float(0.0)
             for u in range(L.n_a[0] * L.n_a[1]):
                 total += store[u * planes + slot]
@@ -245,11 +245,11 @@ def mix_region(mix, module: str, n_ax: int, n_ay: int):
     H100.)"""
 
     @wp.kernel(module=module)
-    def mix_region(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, region: Sources, first: int,
+    def mix_region(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, region: Sources, base: int,
                    norm: wp.array2d(dtype=float), chosen: wp.array2d(dtype=float), aff: wp.array(dtype=float),
                    occupied_x: wp.array3d(dtype=int), occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int)):
         """The real-time path's mixing before move k, in place: one thread per cell of step k's
-        regions (stored from slot `first` on; threads past them do nothing), mixing the cells
+        regions (stored from slot `base` on; threads past them do nothing), mixing the cells
         whose road pairs both hold mass (`step` marked them with stamp[0])."""
         t = wp.tid()
         if not covered(region, t):
@@ -257,6 +257,6 @@ def mix_region(mix, module: str, n_ax: int, n_ay: int):
         b = batch_member(region.offsets, t)
         ix, iy, ivx, ivy = region_cell(region, b, t - region.offsets[b])
         if occupied_x[k, b, ix * L.n[2] + ivx] == stamp[0] and occupied_y[k, b, iy * L.n[3] + ivy] == stamp[0]:
-            mix(store, first + t, planes, ivx * L.n[3] + ivy, norm, chosen, aff)
+            mix(store, base + t, planes, ivx * L.n[3] + ivy, norm, chosen, aff)
 
     return mix_region

@@ -4,8 +4,9 @@ A joint chain over (state, input): it starts with all of p0 on the input cell ne
 measured acceleration, and each move first mixes the inputs of every state with Althoff's rule
 1 / ((i - j)^2 + gamma) on each input axis (normalised over the admissible inputs, weighted by a
 free-driving priority), then moves every (state, input) pair by the engine's transitions,
-keeping its input (`kernels/markov.py`). The FRS is the state marginal; `q` the input marginal
-after each mix. `realtime.markov.RealtimeMarkov` runs the same chain for many vehicles per call.
+keeping its input (`kernels/markov.py`; the mix in `kernels/markov_mix.py`). The FRS is the state
+marginal; `q` the input marginal after each mix. `realtime.markov.RealtimeMarkov` runs the same
+chain for many vehicles per call.
 """
 from dataclasses import dataclass
 from typing import Optional
@@ -17,7 +18,7 @@ from warpfrs.engine import BUCKETS, CHUNK, box_args
 from warpfrs.errors import InputError
 from warpfrs.grid import Inputs
 from warpfrs.kernels import markov as kernels
-from warpfrs.kernels import staging
+from warpfrs.kernels import markov_mix, staging
 from warpfrs.values import number, numbers
 
 MIN_GAMMA = 1e-6            # below, 1/gamma nears float32's range once summed over cells
@@ -106,8 +107,8 @@ def mixing_tables(engine, prio: np.ndarray, gamma: float) -> tuple:
         n_u, nvx, nvy = inputs.size, g.vx.n, g.vy.n
         prio_w = wp.array(prio.astype(np.float32), dtype=wp.float32, device=dev)
         norm = wp.zeros((n_u, nvx * nvy), dtype=wp.float32, device=dev)
-        wp.launch(kernels.mixing_normaliser, dim=(nvx, nvy, n_u), inputs=[engine.lattice, prio_w, float(gamma), norm],
-                  device=dev)
+        wp.launch(markov_mix.mixing_normaliser, dim=(nvx, nvy, n_u), device=dev,
+                  inputs=[engine.lattice, prio_w, float(gamma), norm])
         chosen = (engine.admissible_table() * prio.astype(np.float32)).reshape(nvx * nvy, n_u).T
         d = np.arange(max(inputs.shape), dtype=np.float32)
         engine.tables = {key: (norm, wp.array(np.ascontiguousarray(chosen), dtype=wp.float32, device=dev),
