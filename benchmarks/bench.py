@@ -9,8 +9,8 @@ first launch in a fresh process with an empty kernel cache (compile) and with a 
 the same step as sparse matrix-vector products, scipy CSR (matrix built beforehand, not timed) and
 torch CSR with the values rebuilt from q on each call (CPU, and CUDA when there), and the
 paper-literal step (the box integral in every transfer thread). Needs only warp and
-numpy; a peer whose package is missing is skipped. The set-up (mixture, ego plan, fleet, timing)
-is shared with the scripts beside this module.
+numpy; a peer whose package is missing is skipped (the sparse peers: `peers.py`; timing:
+`timing.py`). The set-up (mixture, ego plan, fleet) is shared with the scripts beside this module.
 """
 import json
 import statistics
@@ -18,11 +18,12 @@ import subprocess
 import sys
 import tempfile
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.peers import peer_normaliser, scipy_peer, time_torch_peer, transition_triplets
+from benchmarks.timing import timed
 from warpfrs import support
 from warpfrs.collision import Vehicle
 from warpfrs.constraints import Constraints
@@ -61,18 +62,6 @@ def fleet_states(grid: Grid, count: int) -> list:
     return [(0.0, 0.0, vx.lo + vx.step * round((v - vx.lo) / vx.step), 0.1) for v in np.linspace(22.0, 36.0, count)]
 
 
-def timed(fn, repeat: int, sync) -> list:
-    """Wall times in ms of `repeat` calls of fn, each followed by a device synchronisation."""
-    times = []
-    for _ in range(repeat):
-        sync()
-        start = time.perf_counter()
-        fn()
-        sync()
-        times.append((time.perf_counter() - start) * 1e3)
-    return times
-
-
 def markov_realtime(engine: Engine, steps: int, count: int, repeat: int, sync) -> dict:
     """Call and graph-replay times (ms) of the Markov baseline's real-time path for the first
     `count` vehicles of the fleet in one call, each started on the zero-acceleration input cell
@@ -108,79 +97,6 @@ def one_step(device: str) -> None:
     RealtimeFRS(engine, 1)(bench_model(1), INITIAL_STATE, ego_plan(1, 0.4))
 
 
-def transition_triplets(engine: Engine) -> dict:
-    """The step's matrix structure on the host: rows, cols, mapping weights, inputs (int/float arrays)."""
-    from benchmarks import matrix
-
-    wp, dev = engine.wp, engine.device
-    n = engine.grid.size
-    count = wp.zeros(1, dtype=wp.int32, device=dev)
-    none_i = wp.empty(0, dtype=wp.int32, device=dev)
-    none_f = wp.empty(0, dtype=wp.float32, device=dev)
-    wp.launch(matrix.triplets, dim=n, inputs=[engine.lattice, engine.inputs.size, count, 0, none_i, none_i, none_f,
-                                             none_i], device=dev)
-    nnz = int(count.numpy()[0])
-    out = {name: wp.empty(nnz, dtype=dtype, device=dev)
-           for name, dtype in (("rows", wp.int32), ("cols", wp.int32), ("weights", wp.float32), ("inputs", wp.int32))}
-    count.zero_()
-    wp.launch(matrix.triplets, dim=n, inputs=[engine.lattice, engine.inputs.size, count, 1, out["rows"], out["cols"],
-                                             out["weights"], out["inputs"]], device=dev)
-    return {name: arr.numpy() for name, arr in out.items()}
-
-
-def matrix_values(t: dict, q_k: np.ndarray, z: np.ndarray, nvel: int, xp=np):
-    """Entry values weight * q(u) / Z(source velocity cell) (1 on stuck diagonals), NumPy or torch."""
-    u = t["inputs"]
-    scale = q_k[xp.clip(u, 0, None)] / z[t["cols"] % nvel]
-    return t["weights"] * xp.where(u >= 0, scale, xp.ones_like(scale))
-
-
-def scipy_peer(t: dict, q_k: np.ndarray, z: np.ndarray, n: int, nvel: int):
-    """A scipy CSR matrix of one step."""
-    import scipy.sparse as sp
-
-    values = matrix_values(t, q_k, z, nvel).astype(np.float32)
-    return sp.csr_matrix((values, (t["rows"], t["cols"])), shape=(n, n), dtype=np.float32)
-
-
-def peer_normaliser(engine: Engine, q_k: np.ndarray) -> np.ndarray:
-    """Z per velocity cell of one step (box probabilities q_k), on the host, for the peers' matrices."""
-    return (engine.admissible_table() * q_k[None, None, :]).sum(axis=2).ravel().astype(np.float32)
-
-
-def time_torch_peer(t: dict, engine: Engine, q_k: np.ndarray, x: np.ndarray, where: str, repeat: int) -> tuple:
-    """(median ms, result) of the torch CSR step (`torch_peer`) on `where` ("cpu" or "cuda")."""
-    import torch
-
-    grid = engine.grid
-    step = torch_peer(t, grid.size, grid.vx.n * grid.vy.n, where)
-    qt, zt, xt = (torch.as_tensor(v, device=where) for v in (q_k, peer_normaliser(engine, q_k), x))
-    step(qt, zt, xt)
-    sync = torch.cuda.synchronize if where == "cuda" else (lambda: None)
-    return statistics.median(timed(lambda: step(qt, zt, xt), repeat, sync)), step(qt, zt, xt).cpu().numpy()
-
-
-def torch_peer(t: dict, n: int, nvel: int, device: str):
-    """A closure: one step as torch CSR matrix-vector product, the values rebuilt from q each call."""
-    import torch
-
-    order = np.lexsort((t["cols"], t["rows"]))
-    rows = torch.as_tensor(t["rows"][order].astype(np.int64))
-    crow = torch.zeros(n + 1, dtype=torch.int64)
-    crow[1:] = torch.cumsum(torch.bincount(rows, minlength=n), 0)
-    tt = {k: torch.as_tensor(v[order].astype(np.int64 if v.dtype.kind == "i" else np.float32), device=device)
-          for k, v in t.items()}
-    crow, col = crow.to(device), tt["cols"]
-
-    def step(q_k, z, x):
-        values = matrix_values(tt, q_k, z, nvel, xp=torch)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # torch flags sparse CSR as beta
-            return torch.sparse_csr_tensor(crow, col, values, size=(n, n)) @ x
-
-    return step
-
-
 def run_bench(args) -> int:
     """Time every row with `args` (device, steps, repeat, vehicles, json), print the table and
     write the JSON; returns the exit status."""
@@ -197,14 +113,27 @@ def run_bench(args) -> int:
         results["first_launch_cold_s"] = first_launch(device, cache)
         results["first_launch_warm_s"] = first_launch(device, cache)
     engine = Engine(grid, inputs, Constraints(), 0.4, "split", device)
-    model = bench_model(steps)
-    q = model.box_probabilities(inputs, device)
-    p0 = Initial(state=INITIAL_STATE).distribution(grid, "split")
-    ego = ego_plan(steps, 0.4)
     sync = lambda: wp.synchronize_device(device)  # noqa: E731
     rng = np.random.default_rng(0)
     dense = rng.random(grid.size).astype(np.float32)
     dense = wp.array(dense / dense.sum(), dtype=wp.float32, device=device)
+    q = bench_model(steps).box_probabilities(inputs, device)
+    results.update(engine_rows(engine, q, dense, steps, repeat, sync))
+    results.update(realtime_rows(engine, steps, repeat, args.vehicles, sync))
+    results.update(peer_rows(engine, q, dense, repeat))
+    print_table(results)
+    if args.json:
+        with atomic_write(args.json, "w") as fh:
+            json.dump(results, fh, indent=1)
+    return 0
+
+
+def engine_rows(engine: Engine, q, dense, steps: int, repeat: int, sync) -> dict:
+    """The engine's rows: per kernel (scatter, gather) the K-step FRS + collision, each step over
+    its support box and one dense step; the paper-literal peer's step K (and a dense step on a
+    GPU); the Markov baseline by the engine."""
+    p0 = Initial(state=INITIAL_STATE).distribution(engine.grid, "split")
+    ego, rows = ego_plan(steps, 0.4), {}
 
     def frs(kernel):
         p, _, _, _ = engine.run(q, p0, kernel)
@@ -221,10 +150,11 @@ def run_bench(args) -> int:
         row["box_states"] = [support.box_size(b) for b in boxes]
         row["dense_step_ms"] = statistics.median(timed(step_only(engine, kernel, dense, q[0]), repeat, sync))
         row["support"] = [int(np.count_nonzero(p_all[k].numpy())) for k in range(steps + 1)]
-        results[kernel] = row
+        rows[kernel] = row
         if kernel == "scatter":
             p_last = p_all[steps - 1]  # where the paper-literal peer's step starts
         print(f"  {kernel}: {row['frs_ms']:.2f} ms for {steps} steps + collision", flush=True)
+    device = engine.device
     literal = {"step": steps, "cells": "support box" if device != "cpu" else "states with mass"}
     literal_repeat = repeat if device != "cpu" else 1  # seconds a call on the CPU
     last_step = step_only(engine, "literal", p_last, q[steps - 1], boxes[steps - 1], mixture=bench_model(1))
@@ -232,28 +162,8 @@ def run_bench(args) -> int:
     if device != "cpu":  # on the CPU the dense literal step would take minutes
         dense_step = step_only(engine, "literal", dense, q[0], mixture=bench_model(1))
         literal["dense_step_ms"] = statistics.median(timed(dense_step, repeat, sync))
-    results["literal"] = literal
+    rows["literal"] = literal
     print(f"  paper-literal step {steps}: {literal[f'step{steps}_ms']:.3f} ms", flush=True)
-    results["realtime"] = {}
-    for kernel in kernels(device):
-        realtime = RealtimeFRS(engine, steps, form=LaunchForm.default(device, 1, kernel=kernel))
-        realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
-        results["realtime"][kernel] = {
-            "frs_ms": statistics.median(timed(lambda: realtime(model, INITIAL_STATE, ego), max(repeat, 20), sync)),
-            "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync)),
-            "scatter_moves": realtime.form.scatter_moves}
-        print(f"  realtime, {kernel}: {results['realtime'][kernel]['frs_ms']:.3f} ms for {steps} steps + collision",
-              flush=True)
-    results["realtime"]["region_states"] = realtime.region_sizes()[0].tolist()
-    fleet = RealtimeFRS(engine, steps, batch=args.vehicles)
-    states = fleet_states(grid, args.vehicles)
-    fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)
-    call = lambda: fleet.assess([model] * args.vehicles, states, [ego] * args.vehicles)  # noqa: E731
-    results["batch"] = {"vehicles": args.vehicles, "kernel": fleet.form.kernel,
-                        "scatter_moves": fleet.form.scatter_moves,
-                        "frs_ms": statistics.median(timed(call, max(repeat, 5), sync))}
-    results["batch"]["replay_ms"] = statistics.median(timed(fleet.replay, max(repeat, 5), sync))
-    print(f"  {args.vehicles} vehicles batched ({fleet.form.kernel}): {results['batch']['frs_ms']:.3f} ms", flush=True)
     markov = MarkovModel(accel=(0.0, 0.0))
 
     def markov_frs():
@@ -261,34 +171,61 @@ def run_bench(args) -> int:
         engine.collision(engine.position_marginal(p), Vehicle(), Vehicle(), ego)
 
     markov_frs()
-    results["markov"] = {"frs_ms": statistics.median(timed(markov_frs, repeat, sync))}
-    print(f"  markov: {results['markov']['frs_ms']:.2f} ms for {steps} steps + collision", flush=True)
-    results["markov_realtime"] = {"one": markov_realtime(engine, steps, 1, max(repeat, 20), sync),
-                                  "batch": markov_realtime(engine, steps, args.vehicles, max(repeat, 5), sync)}
-    print(f"  markov, real-time path: {results['markov_realtime']['one']['call_ms']:.3f} ms one vehicle, "
-          f"{results['markov_realtime']['batch']['call_ms']:.3f} ms {args.vehicles} vehicles", flush=True)
+    rows["markov"] = {"frs_ms": statistics.median(timed(markov_frs, repeat, sync))}
+    print(f"  markov: {rows['markov']['frs_ms']:.2f} ms for {steps} steps + collision", flush=True)
+    return rows
+
+
+def realtime_rows(engine: Engine, steps: int, repeat: int, vehicles: int, sync) -> dict:
+    """The real-time rows: `RealtimeFRS` for one vehicle with each of its step kernels, for a batch
+    of `vehicles`, and `RealtimeMarkov` for one vehicle and the batch (call and graph replay)."""
+    device, model, ego = engine.device, bench_model(steps), ego_plan(steps, 0.4)
+    rows = {"realtime": {}}
+    for kernel in kernels(device):
+        realtime = RealtimeFRS(engine, steps, form=LaunchForm.default(device, 1, kernel=kernel))
+        realtime(model, INITIAL_STATE, ego)  # compiles, and on CUDA captures the graph
+        rows["realtime"][kernel] = {
+            "frs_ms": statistics.median(timed(lambda: realtime(model, INITIAL_STATE, ego), max(repeat, 20), sync)),
+            "replay_ms": statistics.median(timed(realtime.replay, max(repeat, 20), sync)),
+            "scatter_moves": realtime.form.scatter_moves}
+        print(f"  realtime, {kernel}: {rows['realtime'][kernel]['frs_ms']:.3f} ms for {steps} steps + collision",
+              flush=True)
+    rows["realtime"]["region_states"] = realtime.region_sizes()[0].tolist()
+    fleet = RealtimeFRS(engine, steps, batch=vehicles)
+    states = fleet_states(engine.grid, vehicles)
+    call = lambda: fleet.assess([model] * vehicles, states, [ego] * vehicles)  # noqa: E731
+    call()
+    rows["batch"] = {"vehicles": vehicles, "kernel": fleet.form.kernel, "scatter_moves": fleet.form.scatter_moves,
+                     "frs_ms": statistics.median(timed(call, max(repeat, 5), sync)),
+                     "replay_ms": statistics.median(timed(fleet.replay, max(repeat, 5), sync))}
+    print(f"  {vehicles} vehicles batched ({fleet.form.kernel}): {rows['batch']['frs_ms']:.3f} ms", flush=True)
+    rows["markov_realtime"] = {"one": markov_realtime(engine, steps, 1, max(repeat, 20), sync),
+                               "batch": markov_realtime(engine, steps, vehicles, max(repeat, 5), sync)}
+    print(f"  markov, real-time path: {rows['markov_realtime']['one']['call_ms']:.3f} ms one vehicle, "
+          f"{rows['markov_realtime']['batch']['call_ms']:.3f} ms {vehicles} vehicles", flush=True)
+    return rows
+
+
+def peer_rows(engine: Engine, q, dense, repeat: int) -> dict:
+    """The sparse peers' rows (`peers.py`) on the dense step: scipy CSR, torch CSR on the CPU
+    and, where the engine runs on CUDA, on CUDA; a peer whose package is missing is skipped."""
     t = transition_triplets(engine)
-    nvel = grid.vx.n * grid.vy.n
-    q0 = q.numpy()[0]
-    x = dense.numpy()
+    nvel = engine.grid.vx.n * engine.grid.vy.n
+    q0, x = q.numpy()[0], dense.numpy()
     check = step_only(engine, "scatter", dense, q[0])().numpy()
-    cpu_repeat = min(repeat, 3)  # the CPU peers take 0.1-10 s a call
+    cpu_repeat, rows = min(repeat, 3), {}  # the CPU peers take 0.1-10 s a call
     if _has("scipy"):
-        a = scipy_peer(t, q0, peer_normaliser(engine, q0), grid.size, nvel)
-        results["scipy_csr"] = {"nnz": int(a.nnz),
-                                "step_ms": statistics.median(timed(lambda: a @ x, cpu_repeat, lambda: None)),
-                                "max_abs_diff_vs_scatter": float(np.abs(a @ x - check).max())}
+        a = scipy_peer(t, q0, peer_normaliser(engine, q0), engine.grid.size, nvel)
+        rows["scipy_csr"] = {"nnz": int(a.nnz),
+                             "step_ms": statistics.median(timed(lambda: a @ x, cpu_repeat, lambda: None)),
+                             "max_abs_diff_vs_scatter": float(np.abs(a @ x - check).max())}
     if _has("torch"):
         import torch
 
-        for where in ["cpu"] + (["cuda"] if device.startswith("cuda") and torch.cuda.is_available() else []):
+        for where in ["cpu"] + (["cuda"] if engine.device.startswith("cuda") and torch.cuda.is_available() else []):
             ms, y = time_torch_peer(t, engine, q0, x, where, repeat if where == "cuda" else cpu_repeat)
-            results[f"torch_csr_{where}"] = {"step_ms": ms, "max_abs_diff_vs_scatter": float(np.abs(y - check).max())}
-    print_table(results)
-    if args.json:
-        with atomic_write(args.json, "w") as fh:
-            json.dump(results, fh, indent=1)
-    return 0
+            rows[f"torch_csr_{where}"] = {"step_ms": ms, "max_abs_diff_vs_scatter": float(np.abs(y - check).max())}
+    return rows
 
 
 def step_only(engine: Engine, kernel: str, p, q_k, src_box=None, dst_box=None, mixture=None):

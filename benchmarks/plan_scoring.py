@@ -30,22 +30,22 @@ from warpfrs.grid import Grid, Inputs
 from warpfrs.realtime import RealtimeFRS, RealtimeMarkov
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
-from benchmarks.bench import bench_model, ego_plan, fleet_states, timed  # noqa: E402
+from benchmarks.bench import bench_model, ego_plan, fleet_states  # noqa: E402
+from benchmarks.timing import device_ms, process_ms, timed  # noqa: E402
 
 K = 5
 
 
 def scene(engine: Engine, vehicles: int, candidates: int, seed: int = 0) -> tuple:
-    """The fleet's states, their positions at t in the road frame (ahead of and beside the ego,
-    three lanes) and random candidate plans of the ego from (0, 0) (speeds 20..36 m/s, lateral
-    moves up to a lane either way)."""
+    """The fleet's positions at t in the road frame (ahead of and beside the ego, three lanes) and
+    random candidate plans of the ego from (0, 0) (speeds 20..36 m/s, lateral moves up to a lane
+    either way)."""
     rng = np.random.default_rng(seed)
-    states = fleet_states(engine.grid, vehicles)
     origins = np.stack([np.linspace(-20.0, 60.0, vehicles), 3.75 * (np.arange(vehicles) % 3 - 1)], axis=1)
     t = engine.dt * np.arange(1, K + 1)
     speed, lateral = rng.uniform(20, 36, candidates), rng.uniform(-3.75, 3.75, candidates)
     plans = np.stack([speed[:, None] * t, lateral[:, None] * t / t[-1]], axis=2)
-    return states, origins, plans
+    return origins, plans
 
 
 def todays_route(realtime, engine: Engine, states, origins, plans) -> np.ndarray:
@@ -76,27 +76,36 @@ def first_after_assess(realtime, inputs, states, origins, plans, repeat: int, sy
     return wall, process
 
 
-def process_ms(fn, repeat: int) -> list:
-    """The process times (ms, CPU time of this process) of `repeat` calls of fn."""
-    times = []
-    for _ in range(repeat):
-        start = time.process_time()
-        fn()
-        times.append((time.process_time() - start) * 1e3)
-    return times
-
-
-def device_ms(fn, device: str, repeat: int) -> float:
-    """The median over `repeat` calls of fn of the device time of its kernels and copies (CUDA)."""
-    import warp as wp
-
-    times = []
-    for _ in range(repeat):
-        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
-        fn()
-        wp.synchronize_device(device)
-        times.append(sum(r.elapsed for r in wp.timing_end()))
-    return statistics.median(times)
+def score_rows(realtime, inputs, states, candidates: int, repeat: int) -> dict:
+    """The rows of one real-time object whose last `assess` was of `inputs` and `states` (the
+    fleet): `score` per reduction, its first call after an `assess`, today's route and the ratios."""
+    engine = realtime.engine
+    device, wp = engine.device, engine.wp
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    origins, plans = scene(engine, len(states), candidates)
+    out = {"candidates": candidates, "vehicles": len(states), "steps": K}
+    scored = realtime.score(plans, origins)  # compiles
+    for reduce in ("steps", "vehicles", "plans"):
+        call = lambda: realtime.score(plans, origins, reduce=reduce)  # noqa: E731
+        call()
+        row = {"call_ms": statistics.median(timed(call, repeat, sync))}
+        if device.startswith("cuda"):
+            row["device_ms"] = device_ms(call, wp, device, repeat)
+        else:
+            row["process_ms"] = statistics.median(process_ms(call, repeat))
+        out[f"score_{reduce}"] = row
+    wall, process = first_after_assess(realtime, inputs, states, origins, plans, repeat, sync)
+    out["score_steps"]["first_after_assess_ms"] = statistics.median(wall)
+    if not device.startswith("cuda"):
+        out["score_steps"]["first_after_assess_process_ms"] = statistics.median(process)
+    route = lambda: todays_route(realtime, engine, states, origins, plans)  # noqa: E731
+    out["max_difference"] = float(np.abs(route() - scored).max())
+    out["today_ms"] = statistics.median(timed(route, max(repeat // 4, 3), sync))
+    if not device.startswith("cuda"):
+        out["today_process_ms"] = statistics.median(process_ms(route, max(repeat // 4, 3)))
+    out["ratio_today_to_score"] = out["today_ms"] / out["score_steps"]["call_ms"]
+    out["ratio_today_to_score_plans"] = out["today_ms"] / out["score_plans"]["call_ms"]
+    return out
 
 
 def main() -> None:
@@ -111,40 +120,15 @@ def main() -> None:
     args = ap.parse_args()
     device = resolve_device(args.device)
     engine = Engine(getattr(Grid, args.grid)(), Inputs.paper(), Constraints(), 0.4, "split", device)
-    wp = engine.wp
-    sync = lambda: wp.synchronize_device(device)  # noqa: E731
-    states, origins, plans = scene(engine, args.vehicles, args.candidates)
-    V, G = args.vehicles, args.candidates
+    V = args.vehicles
+    states = fleet_states(engine.grid, V)
     if args.path == "predicted":
         realtime, inputs = RealtimeFRS(engine, K, batch=V), [bench_model(K)] * V
     else:
         realtime, inputs = RealtimeMarkov(engine, K, batch=V), [(0.0, 0.0)] * V
     realtime.assess(inputs, states, [ego_plan(K, engine.dt)] * V)
-    out = {"device": device, "device_name": wp.get_device(device).name, "grid": args.grid, "path": args.path,
-           "candidates": G, "vehicles": V, "steps": K}
-    scored = realtime.score(plans, origins)  # compiles
-    for reduce in ("steps", "vehicles", "plans"):
-        call = lambda: realtime.score(plans, origins, reduce=reduce)  # noqa: E731
-        call()
-        row = {"call_ms": statistics.median(timed(call, args.repeat, sync))}
-        if device.startswith("cuda"):
-            row["device_ms"] = device_ms(call, device, args.repeat)
-        else:
-            row["process_ms"] = statistics.median(process_ms(call, args.repeat))
-        out[f"score_{reduce}"] = row
-        print(f"score, {reduce}: {json.dumps(row)}", flush=True)
-    wall, process = first_after_assess(realtime, inputs, states, origins, plans, args.repeat, sync)
-    out["score_steps"]["first_after_assess_ms"] = statistics.median(wall)
-    if not device.startswith("cuda"):
-        out["score_steps"]["first_after_assess_process_ms"] = statistics.median(process)
-    today = todays_route(realtime, engine, states, origins, plans)
-    out["max_difference"] = float(np.abs(today - scored).max())
-    route = lambda: todays_route(realtime, engine, states, origins, plans)  # noqa: E731
-    out["today_ms"] = statistics.median(timed(route, max(args.repeat // 4, 3), sync))
-    if not device.startswith("cuda"):
-        out["today_process_ms"] = statistics.median(process_ms(route, max(args.repeat // 4, 3)))
-    out["ratio_today_to_score"] = out["today_ms"] / out["score_steps"]["call_ms"]
-    out["ratio_today_to_score_plans"] = out["today_ms"] / out["score_plans"]["call_ms"]
+    out = {"device": device, "device_name": engine.wp.get_device(device).name, "grid": args.grid,
+           "path": args.path, **score_rows(realtime, inputs, states, args.candidates, args.repeat)}
     if args.out:
         Path(args.out).write_text(json.dumps(out, indent=1))
     print(json.dumps(out, indent=1))

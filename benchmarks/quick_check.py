@@ -1,11 +1,14 @@
 """The bench's headline rows in under a minute of GPU time: the first launch in a fresh process
 (empty and warm kernel cache), the real-time call for one vehicle and for a batch (call and
 graph replay) on each grid and collision mode asked for, the torch CSR peer (values rebuilt each
-step), and the Markov baseline by the engine and by its real-time path (one vehicle and a
-batch), all in one process.
+step), the Markov baseline by the engine and by its real-time path (one vehicle and a batch), all
+in one process; with `--candidates G`, also plan scoring on each grid (`plan_scoring.score_rows`:
+G plans against the batch's last call; off by default, so that the default run times what the
+bench timed before plan scoring existed).
 
     python benchmarks/quick_check.py [--device cuda:0] [--vehicles 64] [--repeat 50]
-        [--grids paper,moving] [--collisions product,first_hit] [--no-first-launch] [--out FILE]
+        [--grids paper,moving] [--collisions product,first_hit] [--candidates 0] [--no-first-launch]
+        [--out FILE]
 """
 import argparse
 import json
@@ -33,10 +36,10 @@ from benchmarks.bench import (  # noqa: E402
     first_launch,
     fleet_states,
     markov_realtime,
-    time_torch_peer,
-    timed,
-    transition_triplets,
 )
+from benchmarks.peers import time_torch_peer, transition_triplets  # noqa: E402
+from benchmarks.plan_scoring import score_rows  # noqa: E402
+from benchmarks.timing import timed  # noqa: E402
 
 
 def main() -> None:
@@ -46,6 +49,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=50)
     ap.add_argument("--grids", default="paper,moving", help="grids of the real-time rows (Grid presets)")
     ap.add_argument("--collisions", default="product", help="collision modes of the real-time rows")
+    ap.add_argument("--candidates", type=int, default=0, help="plans of the scoring rows (default 0: none)")
     ap.add_argument("--first-launch", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--out", help="also write the rows measured so far to this JSON file after each one")
     args = ap.parse_args()
@@ -70,6 +74,10 @@ def main() -> None:
                     "vehicles": len(states), "states": engine.grid.size,
                     "call_ms": statistics.median(timed(call, args.repeat, sync)),
                     "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
+                keep(out, args.out)
+            if args.candidates and collision == "product":  # (`realtime` holds the batch's last call)
+                out[f"{grid} score"] = score_rows(realtime, [model] * len(states), states, args.candidates,
+                                                  args.repeat)
                 keep(out, args.out)
     out["device_name"] = wp.get_device(device).name  # the Markov and torch rows below: on the last grid
     q0 = model.box_probabilities(engine.inputs, device).numpy()[0]
