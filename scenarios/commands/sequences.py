@@ -11,7 +11,7 @@ from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
 from scenarios.plots import twins_figure
 from scenarios.sweep import write_json
-from warpfrs.cli import command_parser, flags_for
+from warpfrs.options import command_parser, flags_for
 from warpfrs.values import integer
 
 
