@@ -74,20 +74,37 @@ class Settings:
                 "memory": float(self.memory), "weight": float(self.weight)}
 
 
-def position_normals(velocity, weights, mean, std, rho, k: int, dt: float = DT) -> tuple:
-    """Displacement normals at step k (0-based) of one vehicle's prediction, per maneuver (M):
-    means (M, 2) m relative to its position when predicted, covariances (M, 2, 2) m^2, weights (M,)."""
+def displacement_normals(coeff, velocity, mean, std, rho, dt: float = DT) -> tuple:
+    """Displacement normals of predictions at every step, batched over leading dims (...):
+    velocity (..., 2) m/s and the mixture mean, std (..., K, M, 2), rho (..., K, M) -> means
+    (..., K, M, 2) m relative to the position when predicted and covariances (..., K, M, 2, 2) m^2.
+    ``coeff`` is ``predictor.propagation.trapezoid_coefficients(K, dt)`` as float64 NumPy."""
+    K = coeff.shape[0]
+    lead = dt * np.arange(1, K + 1)
+    c2 = coeff * coeff
+    velocity = np.asarray(velocity, float)[..., None, None, :]
+    loc = lead[:, None, None] * velocity + np.einsum("ki,...ima->...kma", coeff, mean)
+    var = np.einsum("ki,...ima->...kma", c2, std * std)                 # (..., K, M, 2)
+    cov = np.einsum("ki,...im->...km", c2, rho * std[..., 0] * std[..., 1])
+    sigma = np.stack([np.stack([var[..., 0], cov], -1), np.stack([cov, var[..., 1]], -1)], -2)
+    return loc, sigma
+
+
+def trapezoid(steps: int, dt: float = DT) -> np.ndarray:
+    """``predictor.propagation.trapezoid_coefficients`` as (K, K) float64 NumPy."""
     import torch
 
     from predictor.propagation import trapezoid_coefficients
 
-    c = trapezoid_coefficients(k + 1, dt, torch.float64).numpy()[k]    # (k + 1,) s^2
-    loc = (k + 1) * dt * np.asarray(velocity, float) + np.einsum("i,ima->ma", c, mean[:k + 1])
-    s = std[:k + 1]
-    var = np.einsum("i,ima->ma", c * c, s * s)                          # (M, 2)
-    cov = np.einsum("i,im->m", c * c, rho[:k + 1] * s[..., 0] * s[..., 1])
-    sigma = np.stack([np.stack([var[:, 0], cov], -1), np.stack([cov, var[:, 1]], -1)], -2)
-    return loc, sigma, np.asarray(weights[k], float)
+    return trapezoid_coefficients(steps, dt, torch.float64).numpy()
+
+
+def position_normals(velocity, weights, mean, std, rho, k: int, dt: float = DT) -> tuple:
+    """Displacement normals at step k (0-based) of one vehicle's prediction, per maneuver (M):
+    means (M, 2) m relative to its position when predicted, covariances (M, 2, 2) m^2, weights (M,)."""
+    mixture = (np.asarray(a, float)[:k + 1] for a in (mean, std, rho))
+    loc, sigma = displacement_normals(trapezoid(k + 1, dt), velocity, *mixture, dt)
+    return loc[k], sigma[k], np.asarray(weights[k], float)
 
 
 def scale_pairs(scales) -> np.ndarray:
@@ -97,30 +114,31 @@ def scale_pairs(scales) -> np.ndarray:
 
 
 def scaled_log_likelihood(displacement, loc, sigma, weights, scales) -> np.ndarray:
-    """log sum_m w_m N(displacement; loc_m, D sigma_m D) for each scale, D = diag(c_x, c_y): (S,)."""
+    """log sum_m w_m N(displacement; loc_m, D sigma_m D) for each scale, D = diag(c_x, c_y), batched
+    over leading dims: displacement (..., 2), loc (..., M, 2), sigma (..., M, 2, 2), weights (..., M)
+    -> (..., S)."""
     c = scale_pairs(scales)                                              # (S, 2)
-    u = (np.asarray(displacement, float) - loc)[None] / c[:, None]      # (S, M, 2)
-    det = sigma[:, 0, 0] * sigma[:, 1, 1] - sigma[:, 0, 1] ** 2         # (M,)
-    quad = (sigma[:, 1, 1] * u[..., 0] ** 2 - 2 * sigma[:, 0, 1] * u[..., 0] * u[..., 1]
-            + sigma[:, 0, 0] * u[..., 1] ** 2) / det                    # (S, M) Mahalanobis^2
-    log_n = -LOG_2PI - 0.5 * np.log(det)[None] - np.log(c).sum(1, keepdims=True) - 0.5 * quad   # (S, M)
+    u = (np.asarray(displacement, float)[..., None, :] - loc)[..., None, :, :] / c[:, None]   # (..., S, M, 2)
+    sxx, syy, sxy = (sigma[..., None, :, i, j] for i, j in ((0, 0), (1, 1), (0, 1)))          # (..., 1, M)
+    det = sxx * syy - sxy ** 2
+    quad = (syy * u[..., 0] ** 2 - 2 * sxy * u[..., 0] * u[..., 1] + sxx * u[..., 1] ** 2) / det   # Mahalanobis^2
+    log_n = -LOG_2PI - 0.5 * np.log(det) - np.log(c).sum(1)[:, None] - 0.5 * quad                # (..., S, M)
     with np.errstate(divide="ignore"):
-        log_w = np.log(weights)[None]
-    top = np.max(log_w + log_n, axis=1, keepdims=True)
-    return (top + np.log(np.exp(log_w + log_n - top).sum(axis=1, keepdims=True)))[:, 0]
+        log_w = np.log(np.asarray(weights, float))[..., None, :]
+    top = np.max(log_w + log_n, axis=-1, keepdims=True)
+    return (top + np.log(np.exp(log_w + log_n - top).sum(axis=-1, keepdims=True)))[..., 0]
 
 
 @dataclass
 class Past:
-    """One stored prediction of a vehicle: when, from where, and the mixture (K, M) it gave."""
+    """One stored prediction of a vehicle: when, from where, and its displacement normals per step
+    and maneuver (K, M) with their weights, computed once when it is remembered."""
 
     time: float
     position: np.ndarray   # (2,) m, road frame
-    velocity: np.ndarray   # (2,) m/s
+    loc: np.ndarray        # (K, M, 2) m
+    sigma: np.ndarray      # (K, M, 2, 2) m^2
     weights: np.ndarray    # (K, M)
-    mean: np.ndarray       # (K, M, 2) m/s^2
-    std: np.ndarray        # (K, M, 2)
-    rho: np.ndarray        # (K, M)
 
 
 class Tracker:
@@ -128,12 +146,13 @@ class Tracker:
 
     ``observe`` updates a vehicle's belief at time t from its observed position against its stored
     predictions; ``remember`` stores the prediction made for it at t; ``step`` does both for a
-    batch of vehicles at their times and returns the belief-weighted mixtures."""
+    batch of vehicles at their times and returns the belief-weighted mixtures. A batch is handled
+    as whole arrays (one call per repeat of a key), so a real-time call's vehicles cost one pass."""
 
     def __init__(self, settings: Settings = None, steps: int = HORIZON, dt: float = DT):
         self.settings, self.steps, self.dt = settings or Settings(), steps, dt
         self.prior = np.asarray(self.settings.prior, float)
-        self.log_prior = np.log(np.maximum(self.prior, 1e-300))
+        self.coeff = trapezoid(steps, dt)
         self.beliefs: dict = {}     # key -> (time of the last update, belief (S,))
         self.pasts: dict = {}       # key -> list of Past, oldest first
 
@@ -141,66 +160,100 @@ class Tracker:
         """The vehicle's current belief (S,), the prior for a vehicle never seen."""
         return self.beliefs[key][1].copy() if key in self.beliefs else self.prior.copy()
 
-    def evidence(self, key, t: float, position) -> tuple:
-        """(mean log-likelihood (S,) over the usable lags, number of lags) of the vehicle at t."""
-        terms = []
-        for past in self.pasts.get(key, ()):
-            lag = (t - past.time) / self.dt
-            k = int(round(lag)) - 1
-            if abs(lag - (k + 1)) * self.dt > LAG_TOLERANCE or not 0 <= k < self.steps:
-                continue
-            loc, sigma, w = position_normals(past.velocity, past.weights, past.mean, past.std, past.rho, k, self.dt)
-            terms.append(scaled_log_likelihood(np.asarray(position, float) - past.position, loc, sigma, w,
-                                               self.settings.scales))
-        return (np.mean(terms, axis=0), len(terms)) if terms else (np.zeros(self.settings.size), 0)
+    def evidence(self, keys, times, positions) -> tuple:
+        """Per vehicle-time (B) the mean log-likelihood (B, S) over its usable lags, and their number (B,)."""
+        rows, disp, loc, sigma, w = [], [], [], [], []
+        for b, (key, t) in enumerate(zip(keys, times)):
+            for past in self.pasts.get(key, ()):
+                lag = (t - past.time) / self.dt
+                k = int(round(lag)) - 1
+                if abs(lag - (k + 1)) * self.dt <= LAG_TOLERANCE and 0 <= k < self.steps:
+                    rows.append(b)
+                    disp.append(positions[b] - past.position)
+                    loc.append(past.loc[k])
+                    sigma.append(past.sigma[k])
+                    w.append(past.weights[k])
+        total, lags = np.zeros((len(keys), self.settings.size)), np.bincount(rows, minlength=len(keys))
+        if rows:
+            np.add.at(total, rows, scaled_log_likelihood(np.array(disp), np.array(loc), np.array(sigma),
+                                                         np.array(w), self.settings.scales))
+        return total / np.maximum(lags, 1)[:, None], lags
 
-    def observe(self, key, t: float, position) -> np.ndarray:
-        """Update the vehicle's belief at time t (s) from its observed road-frame position (2,) m:
-        forgetting toward the prior for the time since its last update, then Bayes' rule with the
-        tempered likelihood of its stored predictions (module docstring). Returns the belief (S,)."""
-        last, belief = self.beliefs.get(key, (None, self.prior))
-        elapsed = self.dt if last is None else t - last
-        if elapsed < -LAG_TOLERANCE:
-            raise InputError(f"confidence: vehicle {key!r} fed at t = {t:g} s after t = {last:g} s; feed in time order")
-        mix = 1.0 - np.exp(-max(elapsed, 0.0) / self.settings.memory)
+    def observe_all(self, keys, times, positions) -> np.ndarray:
+        """Update the beliefs of B distinct vehicles at their times (s) from their observed road-frame
+        positions (B, 2) m: forgetting toward the prior for the time since each one's last update,
+        then Bayes' rule with the tempered likelihood of its stored predictions (module docstring).
+        Returns the beliefs (B, S)."""
+        positions = np.asarray(positions, float).reshape(len(keys), 2)
+        times = np.asarray(times, float)
+        last = np.array([self.beliefs[k][0] if k in self.beliefs else np.nan for k in keys], float)
+        belief = np.array([self.beliefs[k][1] if k in self.beliefs else self.prior for k in keys], float)
+        late = np.flatnonzero(times - last < -LAG_TOLERANCE)
+        if len(late):
+            b = late[0]
+            raise InputError(f"confidence: vehicle {keys[b]!r} fed at t = {times[b]:g} s after t = {last[b]:g} s; "
+                             "feed in time order")
+        elapsed = np.maximum(np.where(np.isnan(last), self.dt, times - last), 0.0)
+        mix = (1.0 - np.exp(-elapsed / self.settings.memory))[:, None]
         belief = (1.0 - mix) * belief + mix * self.prior
-        ll, lags = self.evidence(key, t, position)
-        if lags:
-            log_post = np.log(np.maximum(belief, 1e-300)) + self.settings.weight * max(elapsed, 0.0) / self.dt * ll
-            log_post -= log_post.max()
-            belief = np.exp(log_post) / np.exp(log_post).sum()
-        self.beliefs[key] = (t, belief)
+        ll, lags = self.evidence(keys, times, positions)
+        log_post = np.log(np.maximum(belief, 1e-300)) + (self.settings.weight * elapsed / self.dt)[:, None] * ll
+        post = np.exp(log_post - log_post.max(axis=1, keepdims=True))
+        belief = np.where(lags[:, None] > 0, post / post.sum(axis=1, keepdims=True), belief)
+        for key, t, b in zip(keys, times, belief):
+            self.beliefs[key] = (float(t), b)
         return belief.copy()
 
+    def observe(self, key, t: float, position) -> np.ndarray:
+        """``observe_all`` for one vehicle: its belief (S,)."""
+        return self.observe_all([key], [t], [position])[0]
+
+    def remember_all(self, keys, times, positions, velocities, weights, mean, std, rho) -> None:
+        """Store the predictions made for B distinct vehicles at their times (mixtures (B, K, M)),
+        dropping those too old to be used."""
+        mixture = (np.asarray(a, float) for a in (mean, std, rho))
+        loc, sigma = displacement_normals(self.coeff, velocities, *mixture, self.dt)
+        positions, weights = np.asarray(positions, float).reshape(len(keys), 2), np.asarray(weights, float)
+        for b, (key, t) in enumerate(zip(keys, times)):
+            keep = [p for p in self.pasts.get(key, ()) if t - p.time < self.steps * self.dt - LAG_TOLERANCE]
+            keep.append(Past(float(t), positions[b], loc[b], sigma[b], weights[b]))
+            self.pasts[key] = keep
+
     def remember(self, key, t: float, position, velocity, weights, mean, std, rho) -> None:
-        """Store the prediction made for the vehicle at t (mixture (K, M)), dropping those too old to be used."""
-        keep = [p for p in self.pasts.get(key, ()) if t - p.time < self.steps * self.dt - LAG_TOLERANCE]
-        keep.append(Past(float(t), np.asarray(position, float), np.asarray(velocity, float),
-                         *(np.asarray(a, float) for a in (weights, mean, std, rho))))
-        self.pasts[key] = keep
+        """``remember_all`` for one vehicle's prediction (mixture (K, M))."""
+        self.remember_all([key], [t], [position], np.asarray(velocity, float)[None],
+                          *(np.asarray(a, float)[None] for a in (weights, mean, std, rho)))
 
     def expand(self, belief, weights, mean, std, rho) -> tuple:
-        """The belief-weighted mixture of one vehicle: (K, M) arrays -> (K, S M) arrays, component
-        s M + m with weight b_s w_m, mean mu_m, standard deviations c_s sigma_m, correlation rho_m."""
+        """The belief-weighted mixture, batched over leading dims: beliefs (..., S) and (..., K, M)
+        arrays -> (..., K, S M) arrays, component s M + m with weight b_s w_m, mean mu_m, standard
+        deviations c_s sigma_m, correlation rho_m."""
         scales = scale_pairs(self.settings.scales)                      # (S, 2)
-        b = np.asarray(belief, float)
-        K, M = np.shape(weights)
-        return ((b[:, None, None] * np.asarray(weights)[None]).transpose(1, 0, 2).reshape(K, -1),
-                np.broadcast_to(np.asarray(mean)[:, None], (K, len(b), M, 2)).reshape(K, -1, 2),
-                (scales[None, :, None, :] * np.asarray(std)[:, None]).reshape(K, -1, 2),
-                np.broadcast_to(np.asarray(rho)[:, None], (K, len(b), M)).reshape(K, -1))
+        b, weights, mean, std, rho = (np.asarray(a, float) for a in (belief, weights, mean, std, rho))
+        *lead, K, M = weights.shape
+        S = b.shape[-1]
+        return ((b[..., None, :, None] * weights[..., None, :]).reshape(*lead, K, S * M),
+                np.broadcast_to(mean[..., None, :, :], (*lead, K, S, M, 2)).reshape(*lead, K, S * M, 2),
+                (scales[:, None, :] * std[..., None, :, :]).reshape(*lead, K, S * M, 2),
+                np.broadcast_to(rho[..., None, :], (*lead, K, S, M)).reshape(*lead, K, S * M))
 
     def step(self, keys, times, positions, velocities, prediction):
         """Feed B vehicle-times (in time order per vehicle): observe each, remember its row of
         ``prediction`` (a ``predictor.api.Prediction``), and return a ``Prediction`` whose rows are
-        the belief-weighted mixtures (S M components per step) and the beliefs (B, S)."""
+        the belief-weighted mixtures (S M components per step) and the beliefs (B, S). The rows go
+        in waves of distinct vehicles: a key's n-th row in the n-th wave."""
         from predictor.api import Prediction
 
-        out, beliefs = [], []
-        for b, (key, t) in enumerate(zip(keys, times)):
-            beliefs.append(self.observe(key, t, positions[b]))
-            row = (prediction.weights[b], prediction.mean[b], prediction.std[b], prediction.rho[b])
-            self.remember(key, t, positions[b], velocities[b], *row)
-            out.append(self.expand(beliefs[-1], *row))
-        weights, mean, std, rho = (np.stack(a) for a in zip(*out))
-        return Prediction(prediction.probs, weights, mean, std, rho), np.array(beliefs)
+        positions, velocities = np.asarray(positions, float), np.asarray(velocities, float)
+        wave, count = np.zeros(len(keys), int), {}
+        for b, key in enumerate(keys):
+            wave[b] = count.get(key, 0)
+            count[key] = wave[b] + 1
+        beliefs = np.empty((len(keys), self.settings.size))
+        mixture = (prediction.weights, prediction.mean, prediction.std, prediction.rho)
+        for n in range(wave.max() + 1 if len(keys) else 0):
+            rows = np.flatnonzero(wave == n)
+            ks, ts = [keys[b] for b in rows], [times[b] for b in rows]
+            beliefs[rows] = self.observe_all(ks, ts, positions[rows])
+            self.remember_all(ks, ts, positions[rows], velocities[rows], *(np.asarray(a)[rows] for a in mixture))
+        return Prediction(prediction.probs, *self.expand(beliefs, *mixture)), beliefs
