@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 from fake_predictor import RecordingPredictor
+from rerun_rows import at_times, read_rows
 
 from scenarios.approaches import Approaches
 from scenarios.guardian import candidates as plans
@@ -78,22 +79,38 @@ def guardian():
     return systems.RiskGuardian("predicted", approaches, RecordingPredictor(left_ay=0.8))
 
 
-def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian, tmp_path):
-    import rerun as rr
+def packed(rgb) -> int:
+    """A Rerun colour as the recording stores it: 0xRRGGBBAA, opaque."""
+    r, g, b = rgb
+    return (r << 24) | (g << 16) | (b << 8) | 255
 
+
+def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian, tmp_path):
     from scenarios.guardian.recording import write_episode
+    from scenarios.rerun_log import risk_colour
 
     out = run_episode(CRASHING_CUTIN, guardian, (0.05,), keep_frames=True)[0]
-    chosen = [f["decision"] for f in out.frames if f["decision"].plans is not None]
-    assert chosen
-    for d in chosen:
+    acting = [f for f in out.frames if f["decision"].plans is not None]
+    assert acting
+    for d in (f["decision"] for f in acting):
         assert d.value >= 0.05 and d.risks[d.chosen] <= d.risks.min() + systems.TIE
-    write_episode(str(tmp_path / "g.rrd"), CRASHING_CUTIN, "predicted", 0.05, out.frames)
-    entities = {c.entity_path for c in rr.chunk.RrdReader(str(tmp_path / "g.rrd")).stream().to_chunks()}
-    key = CRASHING_CUTIN.key
-    assert {f"/{key}/world/{e}" for e in ("candidates", "chosen", "ego")} | {f"/{key}/value/nominal"} <= entities
     calm = [f["decision"] for f in out.frames if f["decision"].plans is None]
     assert all(d.value < 0.05 for d in calm)
+    write_episode(str(tmp_path / "g.rrd"), CRASHING_CUTIN, "predicted", 0.05, out.frames)
+    rows, root = read_rows(str(tmp_path / "g.rrd")), f"/{CRASHING_CUTIN.key}"
+    assert f"{root}/world/ego" in rows and f"{root}/value/nominal" in rows
+    colours = at_times(rows[f"{root}/world/candidates"], "LineStrips2D:colors")
+    thin = at_times(rows[f"{root}/world/candidates"], "LineStrips2D:radii")
+    chosen = {name: at_times(rows[f"{root}/world/chosen"], f"LineStrips2D:{name}")
+              for name in ("colors", "radii", "labels", "strips")}
+    assert len(colours) == len(acting)
+    for frame in acting:   # every candidate in its risk's colour; the chosen one thicker, labelled, its path
+        d, t = frame["decision"], round(frame["t"], 6)
+        assert colours[t] == [packed(risk_colour(r)) for r in d.risks]
+        assert chosen["colors"][t] == [packed(risk_colour(d.risks[d.chosen]))]
+        assert chosen["radii"][t][0] > 2 * thin[t][0] and f"{d.risks[d.chosen]:.0%}" in chosen["labels"][t][0]
+        np.testing.assert_allclose(chosen["strips"][t][0], to_road(d.plans[d.chosen]), atol=1e-4)
+    assert max(len(set(c)) for c in colours.values()) > 1          # risks differ, and so do the colours
 
 
 def test_candidate_risks_are_the_risk_loop_s_own_per_plan(guardian):
@@ -152,3 +169,17 @@ def test_choose_takes_the_gentlest_of_the_lowest_risks():
     risks = np.array([0.0, 0.0005, 0.0, 0.3])
     assert systems.choose(risks, maneuvers, 1) == 1          # within TIE of the lowest, the least braking
     assert systems.choose(np.array([0.2, 0.1, 0.05, 0.3]), maneuvers, 1) == 2
+
+
+def test_the_recorded_episode_is_the_first_hazard_one_the_system_intervenes_in():
+    from scenarios.commands.guard import intervened_episode
+
+    episodes = [Episode("cutin", 0, 0), Episode("braking", 0, 0), Episode("clean", 0, 0)]
+    plan = {"ttc": (2.0,), "predicted": (0.1, 0.3)}
+
+    def result(calm: bool):
+        return {"runs": {"predicted": [{"interventions": 0 if calm else 2}, {"interventions": 0}]}}
+
+    results = {"cutin-0000": result(True), "braking-0000": result(False), "clean-0000": result(False)}
+    assert intervened_episode(episodes, results, "predicted", 0.1, plan).key == "braking-0000"
+    assert intervened_episode(episodes, results, "predicted", 0.3, plan).key == "cutin-0000"   # none: the first

@@ -37,8 +37,8 @@ def register(sub, command: str, help: str) -> None:
     for flag in OUTPUTS:
         g.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
     g.add_argument("--rerun-episode", metavar="KEY",
-                   help="the episode --rerun records, e.g. cutin-0000 (default: the first hazard episode), under "
-                        "the first P_col system of --systems at its smallest threshold")
+                   help="the episode --rerun records under the first P_col system of --systems at its smallest "
+                        "threshold, e.g. cutin-0000 (default: the first hazard episode in which it intervenes)")
     g.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped weights)")
     g.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped weights)")
     add_execution_args(g)
@@ -80,6 +80,7 @@ def run(args) -> int:
         from scenarios.guardian.run import build_systems
 
         episode, name, threshold = recorded
+        episode = episode or intervened_episode(episodes, report.results, name, threshold, plan)
         outcome = run_episode(episode, build_systems(recipes, [name])[name], (threshold,), keep_frames=True)[0]
         write_episode(path, episode, name, threshold, outcome.frames)
 
@@ -88,15 +89,24 @@ def run(args) -> int:
 
 
 def _recorded(args, episodes: list, plan: dict):
-    """(episode, system, threshold) of --rerun, None without it; InputError for an unknown key or no
-    P_col system."""
+    """(episode, system, threshold) of --rerun (episode None without --rerun-episode: ``intervened_episode``
+    picks it after the run), None without --rerun; InputError for an unknown key or no P_col system."""
     if not args.rerun:
         return None
     risky = [n for n in plan if n in ("markov", "predicted")]
     if not risky:
         raise InputError("--rerun: records the candidates of a P_col system; add markov or predicted to --systems")
     keys = {e.key: e for e in episodes}
-    key = args.rerun_episode or next(e.key for e in episodes if e.hazard)
-    if key not in keys:
+    key = args.rerun_episode
+    if key is not None and key not in keys:
         raise InputError(f"--rerun-episode: {key!r} is not an episode of this run (e.g. {next(iter(keys))})")
-    return keys[key], risky[0], min(plan[risky[0]])
+    return keys.get(key), risky[0], min(plan[risky[0]])
+
+
+def intervened_episode(episodes: list, results: dict, name: str, threshold: float, plan: dict):
+    """The first hazard episode in which ``name`` intervened at ``threshold`` (so that the recording
+    shows candidates), else the first hazard episode, else the first episode."""
+    column = plan[name].index(threshold)
+    hazards = [e for e in episodes if e.hazard] or episodes
+    acted = [e for e in hazards if e.key in results and results[e.key]["runs"][name][column]["interventions"]]
+    return (acted or hazards)[0]
