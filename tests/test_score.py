@@ -41,7 +41,9 @@ def test_score_equals_assess_for_every_candidate(device, frame, path, rng):
         make = lambda ego: RealtimeMarkov(engine, K, batch=V + 1, ego=ego)  # noqa: E731
     realtime, as_wide = make(None), make(wide)
     realtime.assess(inputs, states, [candidates[0] - o for o in origins], vehicles=boxes)
+    one = realtime.score(candidates[:1], origins)  # then room grown for all G
     got = realtime.score(candidates, origins)
+    np.testing.assert_array_equal(one, got[:1])
     footprint = realtime.score(candidates, origins, ego=wide)
     spread = realtime.score(candidates, origins, ego_spread=(1.5, 0.5))
     p_col = realtime.score(candidates, origins, reduce="vehicles")

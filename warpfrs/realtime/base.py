@@ -26,11 +26,10 @@ from warpfrs.kernels import staging as staging_kernels
 from warpfrs.realtime.guard import OneCaller
 from warpfrs.realtime.regions import RegionPlans, initial_boxes
 from warpfrs.realtime.score import Scorer, check_score
-from warpfrs.realtime.staging import Packed, Summary
+from warpfrs.realtime.staging import GROWTH, Packed, Summary
 from warpfrs.values import integer, numbers
 
 INITIAL_CELLS = 16  # initial cells of a known state (two per axis under the split mapping; `point_cells`)
-GROWTH = 1.25  # a launch outgrown by a call is sized for at least this many times its old capacity
 
 
 class Call(NamedTuple):

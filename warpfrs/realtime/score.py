@@ -18,6 +18,7 @@ import numpy as np
 from warpfrs.collision import Vehicle, half_extents
 from warpfrs.errors import InputError, finite
 from warpfrs.kernels import score as kernels
+from warpfrs.realtime.staging import GROWTH
 from warpfrs.values import numbers
 
 REDUCE = ("steps", "vehicles", "plans")
@@ -82,11 +83,11 @@ class Scorer:
         return -np.expm1(result) if reduce == "plans" else result
 
     def _fit(self, G: int) -> None:
-        """Room for G candidates against the whole batch (grown by at least 1.25 times)."""
+        """Room for G candidates against the whole batch (grown by at least `GROWTH`)."""
         if G <= self._room:
             return
         wp, dev, K = self._wp, self.engine.device, self.steps
-        self._room = max(G, int(1.25 * self._room))
+        self._room = max(G, int(GROWTH * self._room))
         batch = self._tables.shape[0]
         pinned = dev != "cpu"
         self._plans = wp.zeros((self._room, K), dtype=wp.vec2d, device=dev)

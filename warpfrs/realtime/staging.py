@@ -1,7 +1,10 @@
 """A real-time call's way in and out: its inputs packed in one pinned host buffer that the call's
 first launch copies to the device, and its results written by the last launch straight into
-pinned host memory (`kernels/staging.py`)."""
+pinned host memory (`kernels/staging.py`); and how a buffer outgrown by a call grows.
+"""
 import numpy as np
+
+GROWTH = 1.25  # a buffer (or launch) outgrown by a call is sized for at least this many times its old capacity
 
 
 class Packed:
