@@ -116,9 +116,12 @@ class Grid:
 
     @classmethod
     def moving(cls) -> "Grid":
-        """The product's grid: 1 m x 0.5 m position cells moving with the vehicle (x -14..10 m,
-        what 2 s of accelerations in -5..3 m/s^2 reach), the paper's velocity axes: 25 x 17 x 51
-        x 26 = 563,550 states. Measured with `warpfrs calibrate` (README, "Calibration")."""
+        """The product's grid and the one default: of `propagate()`, of a case file without a grid,
+        and of the commands (`scenarios.grids`; `rearend`, whose braking leader leaves 20..40 m/s,
+        and `--grid auto` on slow recordings take `moving_wide`). 1 m x 0.5 m position cells moving
+        with the vehicle (x -14..10 m, what 2 s of accelerations in -5..3 m/s^2 reach), the paper's
+        velocity axes: 25 x 17 x 51 x 26 = 563,550 states. Measured with `warpfrs calibrate`
+        (README, "Calibration")."""
         g = cls.paper()
         return cls(Axis(-14.0, 10.0, 1.0, "grid.x"), Axis(-4.0, 4.0, 0.5, "grid.y"), g.vx, g.vy, "moving")
 
