@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from fake_predictor import RecordingPredictor
-from test_sweep_twins import tiny_sweep  # noqa: F401  (the fixture)
+from test_sweep_twins import tiny_sweep
 
 from scenarios import calibration, execution
 from scenarios.execution import Options, Recipe, Unit
@@ -180,14 +180,13 @@ def test_assess_on_two_workers_and_resumed(cluster, tmp_path, capsys):
     assert one["key"] == "rec01_ego1" and one["result"] == next(r for r in serial["assessments"] if r["ego"] == 1)
 
 
-@pytest.mark.usefixtures("tiny_sweep")
 def test_sweep_summary_comes_from_the_unit_files(tmp_path, capsys):
     """`warpfrs sweep` into --out: a unit per event with its twins; resumed with nothing left to run,
     the same record (its wall time excepted) from the files alone."""
     out = tmp_path / "units"
-    argv = ["sweep", "--device", "cpu", "--markov-init", "zero", "--out", str(out)]
+    argv = tiny_sweep(tmp_path) + ["--out", str(out)]
     assert main(argv + ["--json", str(tmp_path / "a.json")]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["cutin_v30_d4.json", "cutin_v31_d3.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["cutin_v30_d3.json", "cutin_v31_d3.json"]
     runs = json.loads((out / "cutin_v31_d3.json").read_text())["result"]["runs"]
     assert len(runs) == 3 and set(runs[0]["p_col"]) == {"predicted", "markov"}
     capsys.readouterr()

@@ -149,13 +149,19 @@ def test_skipped_times_are_refused():
         sweep.warning_table([run(1.1, predicted=[0, .3, np.nan])], TWINS)
 
 
+def tiny_sweep(folder) -> list:
+    """The arguments of `warpfrs sweep` on two events (its other cars at 27 and 28 m/s) on the coarse
+    grid, written into ``folder``; the shipped predictor."""
+    path = folder / "grid.json"
+    path.write_text(json.dumps(COARSE.as_dict()))
+    return ["sweep", "--device", "cpu", "--markov-init", "zero", "--grid", str(path), "--v-egos", "30,31",
+            "--v-diffs", "3"]
+
+
 def test_cli_sweep_writes_the_twins(tmp_path, capsys):
-    """`warpfrs sweep` on two events (its other cars at 27 and 28 m/s) and the shipped predictor, on a coarse grid."""
     out = {name: str(tmp_path / name) for name in ("sweep.json", "sweep.png", "twins.png")}
-    (tmp_path / "grid.json").write_text(json.dumps(COARSE.as_dict()))
-    argv = ["sweep", "--device", "cpu", "--markov-init", "zero", "--json", out["sweep.json"],
-            "--plot", out["sweep.png"], "--plot-twins", out["twins.png"], "--grid", str(tmp_path / "grid.json"),
-            "--v-egos", "30,31", "--v-diffs", "3"]
+    argv = tiny_sweep(tmp_path) + ["--json", out["sweep.json"], "--plot", out["sweep.png"],
+                                   "--plot-twins", out["twins.png"]]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "2 events and 4 twins" in printed and "lead over markov at matched thresholds" in printed
