@@ -49,7 +49,7 @@ LEAD = 4.0               # s of assessments before a ghost's event
 EVENT = 2.0              # s, a ghost's event lies within this of the crossing
 CLEARANCE = (0.3, 2.0)   # m, a near miss's closest approach
 TRIES = 20               # draws per wanted ghost, at most
-THRESHOLDS = (0.01, 0.02) + sweep.SWEEP_THRESHOLDS
+THRESHOLDS = (0.01, 0.02) + sweep.SWEEP_THRESHOLDS + (0.95, 0.98, 0.99)   # near misses keep P_col high
 
 
 @dataclass

@@ -116,7 +116,7 @@ def test_every_approach_on_the_fixture_the_same_way_twice(scenes):
     assert set(first["warning_vs_false_alarm"]) == set(sequences.SEQUENCE_APPROACHES)
     for rows in first["warning_vs_false_alarm"].values():
         shares = [r["false_alarm_share"] for r in rows]
-        assert shares == sorted(shares, reverse=True) and rows[-1]["threshold"] == 0.9
+        assert shares == sorted(shares, reverse=True) and rows[-1]["threshold"] == 0.99
 
 
 def test_the_command_writes_json_and_figure_and_resumes(tmp_path, capsys):
