@@ -151,7 +151,7 @@ def _normaliser(module: str, n_ax: int, n_ay: int):
         ay rows, velocity cells); and the shares c[((r n_ay + ib) n_ax + a) V + v] = q[r, (a, ib)]
         / z[r, v] for admissible (a, ib), else 0 (V velocity cells; the step kernels index flat
         arrays in 32 bits, which is cheaper than Warp's multi-dimensional indexing). When the first
-        move scatters onto the regions `clear` (`steps.scatter_region`; clear_step >= 0), the
+        move scatters onto the regions `clear` (`first_moves.scatter_region`; clear_step >= 0), the
         launch has one row more, whose threads zero p[b, clear_step] over them instead, so that
         no thread waits on both jobs."""
         r, ib, v = wp.tid()

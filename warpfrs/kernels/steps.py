@@ -4,8 +4,8 @@ The share of a transfer (state i, input u) is p_i q(u) / Z(i), where Z(i), the s
 inputs admissible in i, depends on the velocity cell only: `admissibility` builds the static
 table, `normaliser` the small (steps, velocity cells) table Z. Two formulations of the move:
 
-- `scatter`: one thread per transfer, atomic adds into the target cells (the paper's shape);
-  `scatter_region` is its form on the real-time path's sheared regions;
+- `scatter`: one thread per transfer, atomic adds into the target cells (the paper's shape;
+  the real-time path's form for its first moves: `kernels/first_moves.py`);
 - `gather`: one thread per target cell, summing its sources in a fixed order: no atomics,
   bitwise deterministic. Its `outside` and `stuck` mass come from `leak` (and
   `reductions.chunk_sum`).
@@ -24,7 +24,6 @@ from warpfrs.kernels.lattice import (
     axis_weight,
     box_cell,
     centre,
-    clear_region,
     corner,
     covered,
     deposit,
@@ -125,38 +124,6 @@ def scatter(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), 
         b, ix, iy, ivx, ivy, i = source(L, S, t)
         transfer(L, i, ix, iy, ivx, ivy, u, p[b, k], q[b, k, u], z[b, k], p[b, k + 1], outside[b], stuck[b], k + 1,
                  A, b, hit[b])
-
-
-@wp.kernel
-def scatter_region(L: Lattice, p: wp.array3d(dtype=float), q: wp.array3d(dtype=float), z: wp.array3d(dtype=float),
-                   k: int, S: Sources, sources: int, clear: Sources, clear_step: int, threads: int,
-                   A: Absorb, summary: wp.array2d(dtype=wp.float64)):
-    """Move k of the real-time call as `scatter` does it, one thread per transfer (t, u) from
-    step k's sheared regions S (t < sources, the capacity), for the moves whose few sources make
-    two gathers slower than atomics. p[b, k + 1] must be zero over the cells the move reaches;
-    stuck mass also goes to summary[b, K + k], as in the factored step, absorbed mass (`A`) to
-    summary[b, k] (P_k); off-grid mass is not tallied. A transfer's loads (p, Z, q) issue
-    together, before any test of their values. The threads t >= sources (threads: the launch's
-    first dimension) zero p[b, clear_step] over the regions `clear` instead, the next such move's
-    target (clear_step < 0: none), so that no thread waits on both jobs."""
-    t, u = wp.tid()
-    if t >= sources:
-        if clear_step >= 0:
-            clear_region(L, p, clear, clear_step, (t - sources) * q.shape[2] + u, (threads - sources) * q.shape[2])
-        return
-    live = covered(S, t)
-    b, ix, iy, ivx, ivy, i = source(L, S, t)  # past the regions (not live): a cell beyond, not read
-    mass = p[b, k, wp.where(live, i, 0)]
-    zi = z[b, k, ivx * L.n[3] + ivy]
-    qu = q[b, k, u]
-    if not live or mass == 0.0:
-        return
-    if zi <= 0.0:
-        if u == 0:
-            keep(L, i, ix, iy, mass, p[b, k + 1], A, b, k + 1, summary, b, k)
-            wp.atomic_add(summary, b, z.shape[1] + k, wp.float64(mass))
-        return
-    send(L, ix, iy, ivx, ivy, u, mass * qu / zi, p[b, k + 1], summary, -1, 0, A, b, k + 1, summary, b, k)
 
 
 @wp.func

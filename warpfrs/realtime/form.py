@@ -4,7 +4,7 @@ in one value, chosen per device and batch size by `LaunchForm.default`.
 Step kernels: `factored` (`kernels/factored.py`: two gathers per step, no atomics; the default on
 CUDA) and `scatter` (one thread per state transfer with atomic adds; on the CPU it walks only the
 states with mass). On CUDA the factored kernel leaves its first moves (two for one vehicle, one
-for a batch) to one scatter launch each over the still small regions (`steps.scatter_region`),
+for a batch) to one scatter launch each over the still small regions (`first_moves.scatter_region`),
 which costs less than two gathers. On the CPU the default, `auto`, picks per move: a narrow
 mixture (the shipped predictor's are) keeps the support far inside the region, where the scatter
 over the states with mass is cheaper; a wide one fills it, where the factored step is.
@@ -29,7 +29,7 @@ class LaunchForm:
     when they are few, else factored; the CPU only). boxes: the scatter kernel walks the launch
     regions (its CUDA launch) rather than the states with mass. run: cells per thread of the
     factored step (`factored.specialised`). scatter_moves: how many first moves the factored
-    kernel runs as one thread per transfer with atomics (`steps.scatter_region`). branchless: the
+    kernel runs as one thread per transfer with atomics (`first_moves.scatter_region`). branchless: the
     factored kernels in their GPU form (loads masked, not skipped). schedule: with kernel "auto",
     a fixed choice per move (True: factored, False: scatter) instead of the cost rule."""
 

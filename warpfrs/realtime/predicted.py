@@ -22,7 +22,7 @@ from warpfrs.engine import BUCKETS, INDEX_LIMIT, Engine, check_memory
 from warpfrs.errors import BatchTooLarge, InputError
 from warpfrs.initial import Initial
 from warpfrs.kernels import collision as collision_kernels
-from warpfrs.kernels import factored, reductions
+from warpfrs.kernels import factored, first_moves, reductions
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import BoxIntegrals, PredictedModel
 from warpfrs.realtime.base import INITIAL_CELLS, Call, Realtime
@@ -278,7 +278,7 @@ class RealtimeFRS(Realtime):
             sources = rows = self._sizes("cells", k)
             if then > 0:  # and rows of threads enough to clear that target in one pass
                 rows += -(-self._sizes("cells", then) // e.inputs.size)
-            wp.launch(step_kernels.scatter_region, dim=(rows, e.inputs.size), device=e.device,
+            wp.launch(first_moves.scatter_region, dim=(rows, e.inputs.size), device=e.device,
                       inputs=[e.lattice, self._p, q, z, k, self._step_regions(k), sources,
                               self._step_regions(max(then, 0)), then, rows, self._absorb, self._summary.device])
         elif not self._over_regions:  # the engine's CPU launch: the states with mass, no fixed capacity
