@@ -2,7 +2,8 @@
 
 A unit (``unit``) runs one episode under every (system, threshold) of the run's ``plan``, so that
 every system sees the same seeded episode, and returns each run's ``loop.Outcome.record``. The
-engine, the predictor and the approaches are built once per process (``execution.memo``).
+engine, the predictor and the approaches are built once per process (``execution.memo``); the
+predictor runs on one thread.
 """
 from scenarios import execution
 from scenarios.approaches import Approaches
@@ -13,7 +14,7 @@ from scenarios.risk_loop import STEPS
 from warpfrs.collision import Vehicle
 from warpfrs.errors import InputError
 
-BATCH = 16  # vehicles per real-time call, at most
+BATCH = 4  # vehicles per real-time call, at most: few reach a plan, and the CPU path's cost grows with the capacity
 
 
 def parse_plan(names: str, thresholds: list = ()) -> dict:
@@ -48,7 +49,12 @@ def build_systems(models, names) -> dict:
     """System -> the system, built on this process's objects."""
     risky = tuple(n for n in names if n in ("markov", "predicted"))
     shared = approaches(models, risky) if risky else None
-    predictor = models.load_predictor() if "predicted" in names else None
+    predictor = None
+    if "predicted" in names:
+        import torch
+
+        torch.set_num_threads(1)   # a few vehicles per call: more threads only wait on the others' cores
+        predictor = models.load_predictor()
     return {name: systems.make(name, shared, predictor) for name in names}
 
 
