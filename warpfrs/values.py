@@ -57,7 +57,7 @@ def numbers(value, key: str, shape: tuple) -> np.ndarray:
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         raise InputError(f"{key}: expected shape {shape_text(shape)}, got {list(arr.shape)}")
     arr = arr.astype(np.float64)
-    if not np.all(np.isfinite(arr)):
+    if arr.size and not (np.isfinite(arr.min()) and np.isfinite(arr.max())):   # NaN spreads to both
         raise InputError(f"{key}: contains NaN or infinity")
     return arr
 

@@ -22,6 +22,8 @@ from warpfrs.realtime.staging import GROWTH
 from warpfrs.values import numbers
 
 REDUCE = ("steps", "vehicles", "plans")
+GRAPHS = 16  # call shapes kept graphed at once
+SHAPES = {"steps": lambda G, V, K: (G, V, K), "vehicles": lambda G, V, K: (G, V), "plans": lambda G, V, K: (G,)}
 
 
 class Scorer:
@@ -39,8 +41,10 @@ class Scorer:
                         wp.zeros(batch, dtype=wp.vec2, device=dev))
         self._staged_frames = tuple(wp.zeros(a.shape, dtype=a.dtype, device="cpu", pinned=pinned)
                                     for a in self._frames)
+        self._staged_host = tuple(a.numpy() for a in self._staged_frames)
         self._room = 0  # candidates the buffers below hold
         self._plans = self._out = self._host = None
+        self._seen, self._graphs = set(), {}   # call shapes (G, count, reduce) met, and graphed
 
     def build(self, marginal, count: int) -> None:
         """The summed-area tables of the first `count` vehicles of `marginal` (batch, K + 1, nx ny)
@@ -57,19 +61,42 @@ class Scorer:
         """P_k (G, count, K), P_col (G, count) or the combined risk (G,) (`reduce`) of candidates
         (G, K, 2) against the first `count` vehicles of the tables `build` made, whose frames are at
         `origins` (count, 2) and drift at `drift` (count, 2) m/s, with the summed half extents
-        `half` (count, 2)."""
-        e, wp, K = self.engine, self._wp, self.steps
+        `half` (count, 2). On CUDA a call shape seen twice runs as one graph from then on (the
+        copies in, the kernel, the copy out): a planner's calls repeat their shape."""
+        e, K = self.engine, self.steps
         G = len(candidates)
         self._fit(G)
         self._host["plans"][:G] = candidates
-        wp.copy(self._plans, self._staged_plans, count=G * K)
-        origin, half_extent = self._staged_frames
+        origin, half_extent = self._staged_host
         t = e.dt * np.arange(1, K + 1)
-        origin.numpy()[:count] = origins[:, None, :] + drift[:, None, :] * t[None, :, None]  # (count, K, 2)
-        half_extent.numpy()[:count] = half
+        origin[:count] = origins[:, None, :] + drift[:, None, :] * t[None, :, None]  # (count, K, 2)
+        half_extent[:count] = half
+        key = (G, count, reduce)
+        if key in self._graphs:
+            self._wp.capture_launch(self._graphs[key])
+        elif key in self._seen and e.device.startswith("cuda"):
+            if len(self._graphs) >= GRAPHS:
+                self._graphs.clear()
+            with self._wp.ScopedCapture(device=e.device) as capture:
+                self._record(*key)
+            self._graphs[key] = capture.graph
+            self._wp.capture_launch(capture.graph)
+        else:
+            self._seen = self._seen if len(self._seen) < 4 * GRAPHS else set()
+            self._seen.add(key)
+            self._record(*key)
+        self._wp.synchronize_device(e.device)
+        shape = SHAPES[reduce](G, count, K)
+        result = self._host["out"][:int(np.prod(shape))].reshape(shape).copy()
+        return -np.expm1(result) if reduce == "plans" else result
+
+    def _record(self, G: int, count: int, reduce: str) -> None:
+        """The launches of one call on the staged inputs: copies in, the kernel, the copy out."""
+        e, wp = self.engine, self._wp
+        wp.copy(self._plans, self._staged_plans, count=G * self.steps)
         for device_array, staged in zip(self._frames, self._staged_frames):
             wp.copy(device_array, staged)
-        shape = {"steps": (G, count, K), "vehicles": (G, count), "plans": (G,)}[reduce]
+        shape = SHAPES[reduce](G, count, self.steps)
         size = int(np.prod(shape))
         out = self._out[:size].reshape(shape)
         if reduce == "plans":
@@ -78,12 +105,10 @@ class Scorer:
         wp.launch(kernel[reduce], dim=shape if reduce != "plans" else (count, G), device=e.device,
                   inputs=[e.lattice, self._tables, self._plans[:G], *self._frames, out])
         wp.copy(self._staged_out, self._out, count=size)
-        wp.synchronize_device(e.device)
-        result = self._host["out"][:size].reshape(shape).copy()
-        return -np.expm1(result) if reduce == "plans" else result
 
     def _fit(self, G: int) -> None:
-        """Room for G candidates against the whole batch (grown by at least `GROWTH`)."""
+        """Room for G candidates against the whole batch (grown by at least `GROWTH`; the graphs
+        of the old buffers dropped)."""
         if G <= self._room:
             return
         wp, dev, K = self._wp, self.engine.device, self.steps
@@ -95,6 +120,7 @@ class Scorer:
         self._out = wp.zeros(self._room * batch * K, dtype=wp.float64, device=dev)
         self._staged_out = wp.zeros(self._room * batch * K, dtype=wp.float64, device="cpu", pinned=pinned)
         self._host = {"plans": self._staged_plans.numpy(), "out": self._staged_out.numpy()}
+        self._graphs.clear()
 
 
 def check_score(candidates, origins, count: int, steps: int, vehicles: list, ego: Vehicle, spread,
