@@ -7,7 +7,7 @@ rectangular bivariate and trivariate normal and t probabilities", 2004). Everyth
 float64: the box probabilities must be right to 1e-7 absolute, even for |rho| close to 1 and far
 tails. Box probabilities take two launches: one CDF per thread for each (step, input, maneuver,
 corner), then one thread per (step, input) sums them (a thread per box looping over maneuvers and
-corners took 0.13 ms on an H100, latency-bound; this spreads it).
+corners is latency-bound on a GPU; this spreads it: benchmarks/RESULTS.md).
 The module holds only these small kernels so that it compiles fast.
 """
 import numpy as np

@@ -241,8 +241,7 @@ def region_marginal(L: Lattice, store: wp.array(dtype=float), planes: int, regio
 @per_shape
 def mix_region(mix, module: str, n_ax: int, n_ay: int):
     """The real-time path's mixing kernel for n_ax x n_ay inputs: mix_region(n_ax, n_ay). (A
-    launch of its own: fused into the gather, the mix made that kernel three times slower on an
-    H100.)"""
+    launch of its own: fused into the gather, the mix slows that kernel down several times.)"""
 
     @wp.kernel(module=module)
     def mix_region(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, region: Sources, base: int,

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from warpfrs.errors import InputError
 
 KERNELS = ("factored", "scatter", "auto")
-RUN_ONE, RUN_MANY = 1, 4  # cells per thread of the factored step, one vehicle / a batch (measured on an H100)
-SCATTER_ONE, SCATTER_MANY = 2, 1  # first moves that the factored kernel leaves to atomics on CUDA (measured on an H100)
+RUN_ONE, RUN_MANY = 1, 4  # cells per thread of the factored step, one vehicle / a batch (the fastest on a GPU)
+SCATTER_ONE, SCATTER_MANY = 2, 1  # first moves that the factored kernel leaves to atomics on CUDA (the fastest)
 
 
 def kernels(device: str) -> tuple:
