@@ -5,6 +5,7 @@ import json
 from warpfrs.errors import InputError
 from warpfrs.options import add_device, command_parser, flags_for
 from warpfrs.outputs import atomic_write, check_output
+from warpfrs.values import integer_option, max_processes, seed_option
 
 MODEL_NAMES = ("lc-lstm", "a-lstm", "cs-lstm")  # = predictor.models.MODELS, without importing torch
 
@@ -72,8 +73,6 @@ def cmd_train(args) -> int:
                           time_limit=args.time_limit, seed=args.seed)
         device = resolve_device(args.device)
     if args.threads is not None:
-        if args.threads < 1:
-            raise InputError(f"--threads: must be at least 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     init = checkpoint.load(args.init, args.model, device)[0] if args.init else None
     data, val = _training_sets(args, cfg)
@@ -169,17 +168,20 @@ def register(sub, command: str, help: str):
                    help="with --val-highd: the vehicles of this split (default val)")
     t.add_argument("--balance", action=argparse.BooleanOptionalAction, default=True,
                    help="with --highd / --val-highd: equal numbers of keep / left / right samples (default on)")
-    t.add_argument("--epochs", type=int, default=20, help="at most this many epochs (default 20)")
-    t.add_argument("--batch-size", type=int, default=128, help="samples per step (default 128)")
+    t.add_argument("--epochs", type=integer_option(1, 100_000), default=20,
+                   help="at most this many epochs (default 20)")
+    t.add_argument("--batch-size", type=integer_option(1, 1_000_000), default=128,
+                   help="samples per step (default 128)")
     t.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3, the paper's)")
-    t.add_argument("--patience", type=int, default=2, help="epochs without validation gain before stopping")
+    t.add_argument("--patience", type=integer_option(1, 100_000), default=2,
+                   help="epochs without validation gain before stopping")
     t.add_argument("--time-limit", type=float, help="minutes; stop after validating once exceeded")
     t.add_argument("--variance-rule", choices=("paper", "accumulate"),
                    help="a-lstm only: position variance rule (default accumulate, or --init's)")
     add_device(t)
-    t.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the training and, with --highd, of the split "
-                                                      "and the draw (default 0)")
+    t.add_argument("--threads", type=integer_option(1, max_processes()), help="torch CPU threads (default: torch's)")
+    t.add_argument("--seed", type=seed_option(), default=0,
+                   help="seed of the training and, with --highd, of the split and the draw (default 0)")
     t.add_argument("-o", "--out", required=True, help="checkpoint file to write (.pt)")
     t.set_defaults(func=cmd_train)
 
@@ -192,7 +194,8 @@ def register(sub, command: str, help: str):
                    help="with --highd: the vehicles of this split of `warpfrs data extract` (default test)")
     e.add_argument("--balance", action=argparse.BooleanOptionalAction, default=True,
                    help="with --highd: equal numbers of keep / left / right samples (default on)")
-    e.add_argument("--seed", type=int, default=0, help="with --highd: seed of the split and the draw (default 0)")
+    e.add_argument("--seed", type=seed_option(), default=0,
+                   help="with --highd: seed of the split and the draw (default 0)")
     e.add_argument("--lc-lstm", help="LC-LSTM checkpoint (default: the shipped predictor/weights/lc_lstm.pt)")
     e.add_argument("--a-lstm", help="A-LSTM checkpoint (default: the shipped predictor/weights/a_lstm.pt)")
     e.add_argument("--cs-lstm", help="CS-LSTM checkpoint (default: the shipped predictor/weights/cs_lstm.pt)")

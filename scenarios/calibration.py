@@ -70,9 +70,9 @@ def draw_vehicle_times(scenes, samples: int, lane_change_share: float, grid, rng
     pools = (cand[changing], cand[~changing])
     counts = (min(want, len(pools[0])), min(samples - want, len(pools[1])))
     if sum(counts) < samples:
-        raise InputError(f"samples: {samples} vehicle-times asked, the recordings hold {counts[0]} before a lane "
-                         f"change and {counts[1]} keeping their lane on this grid (of {want} and {samples - want} "
-                         f"wanted); ask for fewer or a smaller --lane-change-share")
+        raise InputError(f"samples: {samples} vehicle-times asked, the recordings hold {len(pools[0])} before a "
+                         f"lane change and {len(pools[1])} keeping their lane on this grid (of {want} and "
+                         f"{samples - want} wanted); ask for fewer or a smaller --lane-change-share")
     picked = [pool[rng.choice(len(pool), n, replace=False)] for pool, n in zip(pools, counts)]
     return np.concatenate(picked)
 

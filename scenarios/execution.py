@@ -57,11 +57,12 @@ import os
 import re
 import sys
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from warpfrs.errors import InputError
 from warpfrs.outputs import check_parent
+from warpfrs.values import integer, integer_option, max_processes
 
 RETRIES = 2          # extra tries of a unit that raised, and worker deaths a unit may survive (--workers)
 CONNECT_TIMEOUT = 10  # s to reach a --cluster scheduler
@@ -168,12 +169,12 @@ class Options:
     @classmethod
     def from_args(cls, args, progress: bool = True) -> "Options":
         """The options of parsed command-line arguments (`add_arguments`; absent ones: serial)."""
-        from warpfrs.values import integer
-
         workers, cluster = getattr(args, "workers", None), getattr(args, "cluster", None)
         out, resume = getattr(args, "out", None), getattr(args, "resume", False)
         if workers is not None:
             workers = integer(workers, "--workers")
+            if workers > max_processes():
+                raise InputError(f"--workers: at most {max_processes()} (4 per core), got {workers}")
         if resume and out is None:
             raise InputError("--resume: needs --out DIR (the folder of the run to resume)")
         if out is not None and os.path.exists(out) and not os.path.isdir(out):
@@ -190,9 +191,9 @@ class Options:
 def add_arguments(parser) -> None:
     """`--workers`, `--cluster`, `--out`, `--resume` (the module docstring)."""
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N",
-                       help="run the units on a local Dask cluster of N single-threaded worker processes "
-                            "(default: serially in this process)")
+    where.add_argument("--workers", type=integer_option(1, max_processes()), metavar="N",
+                       help="run the units on a local Dask cluster of N single-threaded worker processes, at "
+                            "most 4 per core and no more than there are units (default: serially in this process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="run the units on the Dask scheduler at ADDRESS, e.g. tcp://host:8786")
     parser.add_argument("--out", metavar="DIR", help="write one result file per unit into DIR (created if missing)")
@@ -252,7 +253,10 @@ def run(units: list, config: dict, options: Options, desc: str = "units", client
     from tqdm import tqdm
 
     results = dict(done)
-    opened = connect(options) if client is None and options.parallel and pending else contextlib.nullcontext(client)
+    parallel = client is None and options.parallel and pending
+    if parallel and options.workers is not None:  # no idle worker processes
+        options = replace(options, workers=min(options.workers, len(pending)))
+    opened = connect(options) if parallel else contextlib.nullcontext(client)
     with opened as client, \
             tqdm(total=len(units), initial=len(done), desc=desc, unit="unit", disable=not options.progress) as bar:
         for unit, outcome in _outcomes(pending, client):

@@ -2,12 +2,12 @@
 rule, every approach and both collision modes scored, one-line errors for bad arguments."""
 import numpy as np
 import pytest
+from cli_run import run_cli
 from fake_predictor import RecordingPredictor
 
 from predictor.data.samples import frames_per_step, load_scenes
 from scenarios import calibration, risk_loop
 from warpfrs import Axis, Grid
-from warpfrs.cli import main
 from warpfrs.errors import InputError
 
 FIXTURE = "tests/fixtures/highd"
@@ -87,14 +87,13 @@ def test_too_many_samples_is_an_input_error(scenes):
 @pytest.mark.parametrize("argv, text", [
     (["calibrate", "EMPTY"], "no NN_recordingMeta.csv files"),
     (["calibrate", "/no/such/folder"], "no such folder"),
-    (["calibrate", FIXTURE, "--samples", "0"], "--samples: must be an integer >= 1"),
-    (["calibrate", FIXTURE, "--ghosts", "-2"], "--ghosts: must be an integer >= 1"),
+    (["calibrate", FIXTURE, "--samples", "0"], "argument --samples: must be an integer from 1 to 100,000, got '0'"),
+    (["calibrate", FIXTURE, "--ghosts", "-2"], "argument --ghosts: must be an integer from 1 to 10,000, got '-2'"),
     (["calibrate", FIXTURE, "--approaches", "predicted,psychic"], "--approaches: expected"),
     (["calibrate", FIXTURE, "--plot", "x.pdf"], "--plot x.pdf: expected a .png file"),
 ])
 def test_bad_arguments_give_one_line(argv, text, capsys, tmp_path):
     (tmp_path / "empty").mkdir()
     argv = [str(tmp_path / "empty") if a == "EMPTY" else a for a in argv]
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and text in err[0], err
+    status, _, err = run_cli(*argv)
+    assert status == 2 and len(err) == 1 and text in err[0], err

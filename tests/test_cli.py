@@ -41,7 +41,7 @@ def test_import_of_the_predictor_package_costs_no_engine():
                                         (["rearend", "--gap", "nan"], "--gap"),
                                         (["rearend", "--decel", "0"], "--decel"),
                                         (["predictor", "train", "--data", "x.npz", "--model", "a-lstm",
-                                          "--epochs", "0", "-o", "m.pt"], "--epochs")])
+                                          "--lr", "0", "-o", "m.pt"], "--lr")])
 def test_library_errors_name_the_flag(argv, flag, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_run import run_cli
 from fake_predictor import RecordingPredictor
 from test_sweep_twins import tiny_sweep
 
@@ -213,7 +214,7 @@ def test_resume_refuses_other_arguments_and_needs_the_flag(tmp_path):
 
 @pytest.mark.parametrize("argv, text", [
     (["--resume"], "--resume: needs --out DIR"),
-    (["--workers", "0"], "--workers: must be an integer >= 1"),
+    (["--workers", "0"], "argument --workers: must be an integer from 1 to"),
     pytest.param(["--cluster", "tcp://127.0.0.1:1"], "--cluster tcp://127.0.0.1:1: no Dask scheduler answers there",
                  marks=needs_dask),
 ])
@@ -221,10 +222,9 @@ def test_bad_execution_arguments_give_one_line(argv, text, monkeypatch, capsys, 
     monkeypatch.setattr(execution, "CONNECT_TIMEOUT", 1)
     grid = tmp_path / "grid.json"
     grid.write_text(json.dumps(GRID.as_dict()))
-    assert main(["calibrate", FIXTURE, "--samples", "16", "--ghosts", "2", "--device", "cpu", "--grid", str(grid)]
-                + argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and text in err[0], err
+    status, _, err = run_cli("calibrate", FIXTURE, "--samples", "16", "--ghosts", "2", "--device", "cpu", "--grid",
+                             grid, *argv)
+    assert status == 2 and len(err) == 1 and text in err[0], err
 
 
 def test_worker_names_give_gpu_indices():

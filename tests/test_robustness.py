@@ -2,12 +2,11 @@
 
 Per class: data that is cut short or damaged (highD CSV files, sample NPZ files, checkpoints);
 limits refused before anything is allocated (grid, steps, inputs, dt, memory, case files); errors
-of the project's own type (devices, NumPy scalars); the command line's usage errors; the rear-end
+of the project's own type (devices, NumPy scalars); the command line's usage errors, seeds and
+counts checked as they are parsed, outputs and checkpoints checked before any work; the rear-end
 event's crash time.
 """
-import contextlib
 import copy
-import io
 import json
 import os
 import tracemalloc
@@ -15,6 +14,7 @@ import tracemalloc
 import numpy as np
 import pytest
 import torch
+from cli_run import run_cli
 from test_cli_propagate import CASE, K, edit
 from test_highd_reader import FIXTURE, copy_fixture
 from test_predictor_synthetic import make_samples
@@ -25,22 +25,10 @@ from predictor.models.inputs import Batch, vehicle_groups
 from scenarios.rearend import START, RearEnd
 from warpfrs import Axis, Constraints, Engine, Grid, Initial, Inputs, PredictedModel, Vehicle, propagate
 from warpfrs.case import Case
-from warpfrs.cli import main
 from warpfrs.device import init_warp
 from warpfrs.errors import InputError
 
 WEIGHTS = os.path.join(os.path.dirname(__file__), "..", "predictor", "weights")
-
-
-def run_cli(*argv):
-    """(exit status, stdout, stderr lines) of `warpfrs argv...` run in this process."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            status = main([str(a) for a in argv])
-        except SystemExit as stop:  # argparse
-            status = stop.code
-    return status, out.getvalue(), err.getvalue().strip().splitlines()
 
 
 def refused(argv, *words, out=None):
@@ -311,8 +299,8 @@ def test_numpy_scalars_are_numbers_everywhere():
                     "(see warpfrs propagate --help)"),
     ([], "warpfrs: the following arguments are required: COMMAND (see warpfrs --help)"),
     (["predictor"], "warpfrs predictor: the following arguments are required: COMMAND (see warpfrs predictor --help)"),
-    (["predictor", "train", "--epochs", "x"], "warpfrs predictor train: argument --epochs: invalid int value: 'x' "
-                                              "(see warpfrs predictor train --help)"),
+    (["predictor", "train", "--epochs", "x"], "warpfrs predictor train: argument --epochs: must be an integer from 1 "
+                                              "to 100,000, got 'x' (see warpfrs predictor train --help)"),
     (["data", "extract"], "warpfrs data extract: the following arguments are required: DIR, -o/--out "
                           "(see warpfrs data extract --help)"),
 ])
@@ -326,7 +314,8 @@ def test_predictor_train_on_no_samples_or_bad_threads_is_one_line(tmp_path):
     out = str(tmp_path / "m.pt")
     train = ["predictor", "train", "--model", "lc-lstm", "--device", "cpu", "-o", out, "--data"]
     refused(train + [tmp_path / "empty.npz"], "training data: samples of 0 vehicle(s)", out=out)
-    refused(train + [tmp_path / "s.npz", "--threads", "-3"], "--threads: must be at least 1, got -3", out=out)
+    refused(train + [tmp_path / "s.npz", "--threads", "-3"], "--threads: must be an integer from 1 to", "got '-3'",
+            out=out)
 
 
 # 5. The rear-end event's crash time ---------------------------------------------------------------
@@ -344,3 +333,44 @@ def test_rear_end_crash_time_ignores_roots_before_the_event():
 def test_a_valid_case_file_still_runs(tmp_path):
     case = Case.load(str(case_file(tmp_path, CASE)))
     assert case.steps == K and case.run().collision > 0
+
+
+# 5. Seeds, counts, outputs and checkpoints, checked before any work ---------------------------------
+
+CALIBRATE = ["calibrate", FIXTURE, "--samples", "16", "--ghosts", "2", "--device", "cpu"]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (CALIBRATE + ["--seed", "-1"], ("argument --seed: must be an integer from 0 to", "got '-1'")),
+    (CALIBRATE + ["--draws", "1e9"], ("argument --draws: must be an integer from 1 to 100,000", "'1e9'")),
+    (CALIBRATE + ["--draws", "30000000"], ("argument --draws:", "'30000000'")),
+    (CALIBRATE + ["--ghosts", "1000000000"], ("argument --ghosts: must be an integer from 1 to 10,000",)),
+    (["calibrate", FIXTURE, "--samples", "1000", "--ghosts", "10000"], ("at most 5,000,000 ghosts in one run",)),
+    (CALIBRATE + ["--workers", "10000"], ("argument --workers: must be an integer from 1 to",)),
+    (["traffic", "--generate", "--seed", "-5"], ("argument --seed:",)),
+    (["data", "generate", "-o", "x", "--jobs", "0"], ("argument --jobs: must be an integer from 1 to",)),
+    (["data", "extract", FIXTURE, "-o", "x.npz", "--seed", "1.5"], ("argument --seed:", "'1.5'")),
+    (["guard", "--seed", "-1"], ("argument --seed: must be an integer from 0 to",)),
+    (["guard", "--episodes", "1e9"], ("argument --episodes: must be an integer from 1 to 10,000",)),
+    (["predictor", "train", "--batch-size", "0"], ("argument --batch-size: must be an integer from 1 to",)),
+])
+def test_seeds_and_counts_are_checked_as_they_are_parsed(argv, words):
+    refused(argv, *words)
+
+
+def test_an_output_where_no_file_can_be_made_is_refused_up_front():
+    refused(CALIBRATE + ["--json", "/proc/x.json"], "--json /proc/x.json: cannot write in /proc")
+
+
+def test_a_damaged_checkpoint_is_refused_once_before_any_unit(tmp_path):
+    bad = tmp_path / "cut.pt"
+    bad.write_bytes(open(os.path.join(WEIGHTS, "lc_lstm.pt"), "rb").read()[:5000])
+    refused(CALIBRATE + ["--lc-lstm", bad, "--out", tmp_path / "units"], f"{bad}: not a readable torch checkpoint")
+    assert not (tmp_path / "units").exists()  # and no unit ran: its line would be a second one
+
+
+def test_too_many_vehicle_times_says_how_many_there_are():
+    line = refused(["calibrate", FIXTURE, "--samples", "5000", "--ghosts", "2", "--device", "cpu"],
+                   "vehicle-times asked, the recordings hold")
+    held = [int(word) for word in line.split("hold ")[1].split() if word.isdigit()]
+    assert sum(held[:2]) > 16 and held[2:] == [2000, 3000], line

@@ -5,6 +5,7 @@ import os
 
 import numpy as np
 import pytest
+from cli_run import run_cli
 
 from predictor.data.highd import read_folder
 from predictor.data.highd_format import TRACKS_COLUMNS
@@ -103,14 +104,13 @@ def test_same_seed_gives_identical_files(generated, tmp_path):
     (["--minutes", "0"], "--minutes: must lie in [0.1, 120] minutes, got 0"),
     (["--minutes", "1e-6"], "--minutes: must lie in [0.1, 120] minutes"),
     (["--minutes", "inf"], "--minutes: must be a finite number, got inf"),
-    (["--seed", "-1"], "--seed: must be a non-negative integer, got -1"),
-    (["--jobs", "0"], "--jobs must be at least 1"),
+    (["--seed", "-1"], "argument --seed: must be an integer from 0 to"),
+    (["--jobs", "0"], "argument --jobs: must be an integer from 1 to"),
 ])
 def test_generate_rejects_bad_arguments(argv, text, tmp_path, capsys):
     out = tmp_path / "new"
-    assert main(["data", "generate", "--out", str(out), *argv]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and text in err[0], err
+    status, _, err = run_cli("data", "generate", "--out", out, *argv)
+    assert status == 2 and len(err) == 1 and text in err[0], err
     assert not out.exists()
 
 

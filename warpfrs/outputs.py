@@ -26,9 +26,9 @@ from warpfrs.errors import InputError
 def check_output(path: str, flag: str, suffix: str = None, inputs=()) -> str:
     """`path` if a command may write there, else InputError naming `flag` (e.g. "-o", "--json").
 
-    Refused: a folder that cannot be made (`check_parent`), a suffix other than `suffix`, an
-    existing path that is not a regular file (a folder, a FIFO, a device, a symlink), and a path
-    that is one of `inputs` (files or folders the command reads)."""
+    Refused: a folder that cannot be made or written in (`check_parent`), a suffix other than
+    `suffix`, an existing path that is not a regular file (a folder, a FIFO, a device, a symlink),
+    and a path that is one of `inputs` (files or folders the command reads)."""
     if not isinstance(path, str) or not path:
         raise InputError(f"{flag}: expected a file name")
     if suffix is not None and not path.endswith(suffix):
@@ -46,8 +46,10 @@ def check_output(path: str, flag: str, suffix: str = None, inputs=()) -> str:
 
 def check_parent(path: str, flag: str) -> str:
     """The folder of `path`, existing or to be made with its missing parents (`make_parent`);
-    InputError naming `flag` when the nearest existing part of it is not a folder or is the root
-    of the file system (the module docstring)."""
+    InputError naming `flag` when the nearest existing part of it is not a folder, is the root of
+    the file system (the module docstring), or takes no new entry: a hidden temporary entry, what
+    `atomic_write` will need, is made there and removed now, so that a read-only folder or
+    `/proc` fails before the work, not after it."""
     folder = os.path.dirname(os.path.abspath(path))
     existing = folder
     while not os.path.lexists(existing):
@@ -56,6 +58,11 @@ def check_parent(path: str, flag: str) -> str:
         raise InputError(f"{flag} {path}: {existing} is not a folder")
     if existing != folder and os.path.dirname(existing) == existing:
         raise InputError(f"{flag}: folder {folder} does not exist, nor its first part under {existing}")
+    try:
+        probe = tempfile.mkdtemp(dir=existing, prefix=f".{os.path.basename(path)}.", suffix=".part")
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: cannot write in {existing} ({exc.strerror})") from None
+    os.rmdir(probe)
     return folder
 
 

@@ -46,6 +46,41 @@ def integer(value, key: str, minimum: int = 1) -> int:
     return int(value)
 
 
+SEED_MAX = 2**63 - 1  # the largest seed every seeded library here takes (NumPy, torch)
+
+
+def integer_option(low: int, high: int):
+    """An argparse `type` for an integer option from `low` to `high`, checked when the command line
+    is parsed: "3" -> 3; a fraction, "1e9", a sign where none fits or a number out of range is a
+    usage error naming the option (one line, exit status 2), before anything is read or allocated.
+    Every seed and count option of the commands goes through it (`seed_option` for the seeds)."""
+    import argparse
+
+    def integer(text: str) -> int:
+        try:
+            value = int(text, 10)
+        except (TypeError, ValueError):
+            value = None
+        if value is None or not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be an integer from {low:,} to {high:,}, got {shown(text)}")
+        return value
+
+    return integer
+
+
+def max_processes() -> int:
+    """The most processes (or threads) a command starts: 4 per core (beyond, they only compete for
+    the cores)."""
+    import os
+
+    return 4 * (os.cpu_count() or 1)
+
+
+def seed_option():
+    """The argparse `type` of a `--seed` option: 0 .. `SEED_MAX`."""
+    return integer_option(0, SEED_MAX)
+
+
 def numbers(value, key: str, shape: tuple) -> np.ndarray:
     """A finite float64 array of exactly `shape` (None entries: any length), or InputError."""
     try:

@@ -5,6 +5,7 @@ Handlers import heavy packages lazily.
 import argparse
 
 from warpfrs.options import command_parser
+from warpfrs.values import integer_option, max_processes, seed_option
 
 
 def register(sub, command: str, help: str):
@@ -14,11 +15,11 @@ def register(sub, command: str, help: str):
     p = data_sub.add_parser(
         "generate", help="simulate highway traffic with highway-env, write highD-format recordings")
     p.add_argument("-o", "--out", required=True, help="output folder for NN_tracks.csv, ...")
-    p.add_argument("--recordings", type=int, default=1, help="number of recordings (default 1)")
+    p.add_argument("--recordings", type=integer_option(1, 10_000), default=1, help="number of recordings (default 1)")
     p.add_argument("--minutes", type=float, default=15.0,
                    help="recorded minutes per recording (default 15)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--seed", type=seed_option(), default=0, help="random seed (default 0)")
+    p.add_argument("--jobs", type=integer_option(1, max_processes()), default=1,
                    help="recordings simulated in parallel (default 1)")
     p.add_argument("--regime", choices=("free", "congested"), default="free",
                    help="free: highD-like free flow, 2-3 lanes, trucks (default); congested: a "
@@ -34,8 +35,8 @@ def register(sub, command: str, help: str):
                    help="keep the vehicles of this split only (80/10/10 by vehicle)")
     p.add_argument("--balance", action=argparse.BooleanOptionalAction, default=True,
                    help="equal numbers of keep / left / right samples (default on)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split and the draw (default 0)")
-    p.add_argument("--stride", type=int, default=1,
+    p.add_argument("--seed", type=seed_option(), default=0, help="seed of the split and the draw (default 0)")
+    p.add_argument("--stride", type=integer_option(1, 10_000), default=1,
                    help="frames between sample times (default 1: every 25 Hz frame)")
     p.set_defaults(func=_extract)
 
@@ -62,12 +63,6 @@ def register(sub, command: str, help: str):
 
 def _generate(args) -> int:
     """Handler of `warpfrs data generate`."""
-    from warpfrs.errors import InputError
-
-    if args.recordings < 1:
-        raise InputError(f"--recordings must be at least 1, got {args.recordings}")
-    if args.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     from predictor.data.simulation.generate import generate
 
     results = generate(args.out, args.recordings, args.minutes, args.seed, args.jobs, args.regime,

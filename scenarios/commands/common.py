@@ -80,8 +80,10 @@ def models(args, grid, options: execution.Options) -> Models:
             raise InputError(f"{flag} {path}: no such file")
         checkpoints.append(os.path.abspath(path))
     device = args.device if options.cluster is not None else resolve_device(args.device)
-    return Models(args.device if options.parallel else device,
-                  execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints)), grid)
+    recipes = Models(args.device if options.parallel else device,
+                     execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints)), grid)
+    recipes.load_predictor()  # checked once, here: a unit would fail on it, and be retried on every worker
+    return recipes
 
 
 def loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False) -> RiskLoop:

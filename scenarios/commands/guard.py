@@ -11,10 +11,11 @@ from scenarios.guardian.run import parse_plan, summarize, units
 from scenarios.guardian.systems import DEFAULT_THRESHOLDS, SYSTEMS
 from scenarios.sweep import write_json
 from warpfrs.errors import InputError
-from warpfrs.options import add_device, command_parser, flags_for
-from warpfrs.values import integer
+from warpfrs.options import add_device, command_parser
+from warpfrs.values import integer_option, seed_option
 
 HAZARDS, CLEAN = 4, 2   # default episodes: what this 2-core CPU runs in about 20 minutes (docs/guard.md)
+MAX_EPISODES = 10_000   # of each kind in one run (a long night of a GPU at the default systems)
 
 
 def register(sub, command: str, help: str) -> None:
@@ -22,9 +23,11 @@ def register(sub, command: str, help: str) -> None:
     g.epilog = ("Every 0.2 s each system decides whether the nominal driver (highway-env's IDM + MOBIL) drives "
                 "or one of its plans does; each system runs at every threshold of its sweep on the same seeded "
                 "episodes (docs/guard.md).")
-    g.add_argument("--episodes", type=int, default=HAZARDS, help=f"hazard episodes (default {HAZARDS})")
-    g.add_argument("--clean", type=int, default=CLEAN, help=f"hazard-free episodes (default {CLEAN})")
-    g.add_argument("--seed", type=int, default=0, help="seed of every episode (default 0)")
+    g.add_argument("--episodes", type=integer_option(1, MAX_EPISODES), default=HAZARDS,
+                   help=f"hazard episodes (default {HAZARDS})")
+    g.add_argument("--clean", type=integer_option(1, MAX_EPISODES), default=CLEAN,
+                   help=f"hazard-free episodes (default {CLEAN})")
+    g.add_argument("--seed", type=seed_option(), default=0, help="seed of every episode (default 0)")
     g.add_argument("--systems", default=",".join(SYSTEMS), help=f"comma-separated (default {','.join(SYSTEMS)})")
     defaults = "; ".join(f"{n} {','.join(f'{t:g}' for t in v)}" for n, v in DEFAULT_THRESHOLDS.items() if n != "none")
     g.add_argument("--thresholds", nargs="+", metavar="SYSTEM=V,V",
@@ -49,8 +52,7 @@ def run(args) -> int:
     """The episodes as units of ``scenarios.execution``, the summary, the outputs."""
     check_outputs(args)
     options = execution.Options.from_args(args)
-    with flags_for("episodes", "clean"):
-        hazards, clean = integer(args.episodes, "episodes"), integer(args.clean, "clean")
+    hazards, clean = args.episodes, args.clean
     plan = parse_plan(args.systems, args.thresholds)
     episodes = draw(hazards, clean, args.seed)
     if args.grid == "auto":

@@ -11,6 +11,7 @@ from scenarios.sweep import write_json
 from scenarios.traffic_risk import pairs_of, run_pairs
 from warpfrs.errors import InputError
 from warpfrs.options import command_parser
+from warpfrs.values import integer_option, seed_option
 
 
 def register(sub, command: str, help: str) -> None:
@@ -20,9 +21,10 @@ def register(sub, command: str, help: str) -> None:
     source.add_argument("--recording", help="folder of highD-format recordings (generated or real)")
     source.add_argument("--generate", action="store_true", help="simulate a short recording with highway-env")
     t.add_argument("--minutes", type=float, default=1.0, help="minutes to simulate with --generate (default 1)")
-    t.add_argument("--seed", type=int, default=0, help="random seed of --generate (default 0)")
+    t.add_argument("--seed", type=seed_option(), default=0, help="random seed of --generate (default 0)")
     t.add_argument("--every", type=float, default=1.0, help="seconds between assessed times (default 1)")
-    t.add_argument("--max-pairs", type=int, default=200, help="assessments drawn at most (default 200)")
+    t.add_argument("--max-pairs", type=integer_option(1, 100_000), default=200,
+                   help="assessments drawn at most (default 200)")
     t.add_argument("--markov-init", choices=("zero", "measured"), default="zero",
                    help="Markov baseline's initial input (default zero)")
     t.set_defaults(func=run)
@@ -33,8 +35,6 @@ def run(args) -> int:
     check_outputs(args)
     if args.every <= 0:
         raise InputError(f"--every must be positive, got {args.every}")
-    if args.max_pairs < 1:
-        raise InputError(f"--max-pairs must be at least 1, got {args.max_pairs}")
     if args.generate:
         from predictor.data.simulation.generate import check_request
 
