@@ -45,14 +45,14 @@ output file (a partial result is never mistaken for a whole one) and exits with 
 `--resume` later retries only the failed units. The serial path catches a unit's exception the
 same way, without retries. The summary is computed from the unit results (the files, with
 `--out`), in the units' order, so it is the same whether the run was serial, parallel, resumed or
-had a worker killed (timings excepted). A progress bar counts the units; an unreachable
-`--cluster` is one line after `CONNECT_TIMEOUT` seconds.
+had a worker killed (timings excepted). A progress bar counts the units. How a cluster is reached
+(one line, within a connect timeout, for any address that is not a Dask scheduler's):
+`scenarios.cluster`.
 """
 import contextlib
 import hashlib
 import importlib
 import json
-import logging
 import os
 import re
 import sys
@@ -65,7 +65,6 @@ from warpfrs.outputs import check_parent
 from warpfrs.values import integer, integer_option, max_processes
 
 RETRIES = 2          # extra tries of a unit that raised, and worker deaths a unit may survive (--workers)
-CONNECT_TIMEOUT = 10  # s to reach a --cluster scheduler
 KEEP = 2             # objects `memo` keeps per factory (e.g. engines of two grids)
 KEY = re.compile(r"[A-Za-z0-9._-]+")
 _MEMO: dict = {}     # factory -> OrderedDict(args -> object), this process's
@@ -334,26 +333,9 @@ def _outcomes(pending: list, client):
         yield futures[future], future.exception() if future.status == "error" else future.result()
 
 
-@contextlib.contextmanager
 def connect(options: Options):
-    """A Dask client of a fresh local cluster (`--workers`) or of the scheduler at `--cluster`."""
-    flag = "--cluster" if options.cluster is not None else "--workers"
-    try:
-        import dask
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise InputError(f"{flag}: needs Dask distributed (pip install dask distributed)") from None
-    if options.cluster is not None:
-        try:
-            client = Client(options.cluster, timeout=CONNECT_TIMEOUT, set_as_default=False)
-        except (OSError, ValueError, TypeError) as exc:
-            raise InputError(f"--cluster {options.cluster}: no Dask scheduler answers there ({exc})") from None
-        with client:
-            yield client
-        return
-    settings = {"distributed.scheduler.allowed-failures": RETRIES, "distributed.scheduler.worker-saturation": 1.0}
-    with dask.config.set(settings):
-        cluster = LocalCluster(n_workers=options.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
-    with cluster, Client(cluster, set_as_default=False) as client:
-        yield client
+    """A Dask client (a context manager) of a fresh local cluster (`--workers`) or of the scheduler
+    at `--cluster` (`scenarios.cluster.connect`)."""
+    from scenarios.cluster import connect as dask_client
+
+    return dask_client(options.workers, options.cluster, RETRIES)

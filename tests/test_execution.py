@@ -14,6 +14,7 @@ from fake_predictor import RecordingPredictor
 from test_sweep_twins import tiny_sweep
 
 from scenarios import calibration, execution
+from scenarios import cluster as dask_clients
 from scenarios.execution import Options, Recipe, Unit
 from scenarios.risk_loop import Models
 from warpfrs import Axis, Grid
@@ -219,12 +220,47 @@ def test_resume_refuses_other_arguments_and_needs_the_flag(tmp_path):
                  marks=needs_dask),
 ])
 def test_bad_execution_arguments_give_one_line(argv, text, monkeypatch, capsys, tmp_path):
-    monkeypatch.setattr(execution, "CONNECT_TIMEOUT", 1)
+    monkeypatch.setattr(dask_clients, "CONNECT_TIMEOUT", 1)
     grid = tmp_path / "grid.json"
     grid.write_text(json.dumps(GRID.as_dict()))
     status, _, err = run_cli("calibrate", FIXTURE, "--samples", "16", "--ghosts", "2", "--device", "cpu", "--grid",
                              grid, *argv)
     assert status == 2 and len(err) == 1 and text in err[0], err
+
+
+@needs_dask
+def test_addresses_that_are_no_scheduler_fail_at_once_in_one_line(tmp_path):
+    """Malformed addresses, schemes without a network, a TCP service answering other bytes and a
+    silent one: one line and exit status 2 each, within the connect timeout, nothing printed at exit
+    (no half-made client left to time out). The first command of the process reads the recording
+    and is not timed."""
+    grid = tmp_path / "grid.json"
+    grid.write_text(json.dumps(GRID.as_dict()))
+    code = f"""
+import socket, sys, threading, time
+from scenarios import cluster
+from warpfrs.cli import main
+cluster.CONNECT_TIMEOUT = 2
+chatty, silent = socket.create_server(("127.0.0.1", 0)), socket.create_server(("127.0.0.1", 0))
+def serve():
+    while True:
+        peer, _ = chatty.accept()
+        peer.sendall(b"HTTP/1.0 200 OK\\r\\n\\r\\n" + b"x" * 64)
+threading.Thread(target=serve, daemon=True).start()
+for address in ["garbage", "garbage", "", "tcp://[::1", "http://127.0.0.1:80", "inproc://x",
+                "tcp://127.0.0.1:%d" % chatty.getsockname()[1], "tcp://127.0.0.1:%d" % silent.getsockname()[1]]:
+    start = time.perf_counter()
+    status = main(["calibrate", {FIXTURE!r}, "--samples", "16", "--ghosts", "2", "--device", "cpu",
+                   "--grid", {str(grid)!r}, "--cluster", address])
+    print(status, round(time.perf_counter() - start, 1), file=sys.stderr)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 0 and len(lines) == 16, done.stderr
+    for line, timing in list(zip(lines[::2], lines[1::2]))[1:]:  # the first one reads the recording
+        assert line.startswith("warpfrs calibrate: --cluster ") and "no Dask scheduler answers there" in line, line
+        status, seconds = timing.split()
+        assert status == "2" and float(seconds) < 4, "\n".join(lines)
 
 
 def test_worker_names_give_gpu_indices():
