@@ -27,6 +27,7 @@ computes the scores from all units in their order: the same numbers serially and
 """
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -37,6 +38,7 @@ from scenarios.approaches import BATCH, Approaches
 from scenarios.grids import on_grid
 from warpfrs.collision import Vehicle, combine, half_extents
 from warpfrs.errors import InputError
+from warpfrs.values import number, numbers
 
 DX0 = (-14.0, 22.0)   # m, ghost centre ahead of the vehicle's at t
 DV = (-4.0, 4.0)      # m/s, ghost speed minus the vehicle's
@@ -142,11 +144,38 @@ def score_chunk(scenes, predictor, runner: Approaches, rows: np.ndarray, drawn: 
     accels = [t.acceleration[i] for t, (_, _, i, _) in zip(tracks, rows)]
     boxes = [Vehicle(t.length, t.width) for t in tracks]
     scored = runner.assess(prediction, np.arange(len(rows)), states, accels, drawn.plans, boxes)
-    return {"vehicles": [[int(t.recording), int(t.id)] for t in tracks], "labels": rows[:, 3].tolist(),
-            "outcome": drawn.outcome.tolist(), "adjacent": drawn.adjacent.tolist(),
+    return {**drawn_part(scenes, rows, drawn),
             "forecast": {name: np.clip(combine(p_step, runner.collision), 0.0, 1.0).tolist()
                          for name, (p_step, _) in scored.items()},
             "seconds": {name: runner.seconds[name] - before[name] for name in runner.names}}
+
+
+def drawn_part(scenes, rows: np.ndarray, drawn: Ghosts) -> dict:
+    """What the driver knows of a unit's result before it runs: the vehicles (recording, id) and
+    labels of the vehicle-times `rows`, the outcomes and lanes of their ghosts `drawn`."""
+    tracks = [scenes[s].tracks[k] for s, k, _, _ in rows]
+    return {"vehicles": [[int(t.recording), int(t.id)] for t in tracks], "labels": rows[:, 3].tolist(),
+            "outcome": drawn.outcome.tolist(), "adjacent": drawn.adjacent.tolist()}
+
+
+def check_chunk(result, known: dict, approaches: tuple) -> None:
+    """InputError unless `result` is a unit's result (`score_chunk`) whose `drawn_part` is `known`,
+    with a forecast in [0, 1] per ghost and a time in seconds for each of `approaches`: what a
+    resumed run checks of a unit file (`scenarios.unit_files`)."""
+    entries = [*known, "forecast", "seconds"]
+    if not isinstance(result, dict) or sorted(result) != sorted(entries):
+        raise InputError(f"expected the entries {', '.join(entries)}")
+    for name, value in known.items():
+        if result[name] != value:
+            raise InputError(f"{name}: not those the unit's vehicle-times were drawn with")
+    for part in ("forecast", "seconds"):
+        if not isinstance(result[part], dict) or sorted(result[part]) != sorted(approaches):
+            raise InputError(f"{part}: expected an entry for each of {', '.join(approaches)}")
+    for name in approaches:
+        forecast = numbers(result["forecast"][name], f"forecast.{name}", np.shape(known["outcome"]))
+        if not np.all((forecast >= 0) & (forecast <= 1)):
+            raise InputError(f"forecast.{name}: a probability outside [0, 1]")
+        number(result["seconds"][name], f"seconds.{name}")
 
 
 def chunk_unit(models, folders: tuple, approaches: tuple, collision: str, rows: np.ndarray, drawn: Ghosts,
@@ -163,11 +192,13 @@ def units(folders, models, samples: int, ghosts: int, seed: int = 0, lane_change
           approaches=("predicted", "markov"), collision: str = "product", confidence=None) -> list:
     """The units of a calibration of the recordings in `folders` (absolute paths, as every worker
     reads them) on `models.grid`: the draws, once, here; a `chunk_unit` per CHUNK vehicle-times."""
-    rows, drawn = draw(execution.scenes(folders), samples, ghosts, seed, lane_change_share, models.grid)
-    return [execution.Unit(f"vehicle-times-{c:05d}", chunk_unit, (models, tuple(folders), tuple(approaches),
-                                                                  collision, rows[c:c + CHUNK], drawn[c:c + CHUNK],
-                                                                  confidence))
-            for c in range(0, len(rows), CHUNK)]
+    scenes, approaches = execution.scenes(folders), tuple(approaches)
+    rows, drawn = draw(scenes, samples, ghosts, seed, lane_change_share, models.grid)
+    parts = [(c, rows[c:c + CHUNK], drawn[c:c + CHUNK]) for c in range(0, len(rows), CHUNK)]
+    return [execution.Unit(f"vehicle-times-{c:05d}", chunk_unit,
+                           (models, tuple(folders), approaches, collision, part, ghosts_of, confidence),
+                           partial(check_chunk, known=drawn_part(scenes, part, ghosts_of), approaches=approaches))
+            for c, part, ghosts_of in parts]
 
 
 def summarize(parts: list, config: dict, approaches, draws: int, seconds: float) -> dict:

@@ -31,28 +31,27 @@ modulo the GPUs it sees: a `LocalCluster`'s workers are named 0..N-1, and `dask 
 `cuda:0`, so pin such workers with `CUDA_VISIBLE_DEVICES=i dask worker ...`. An explicit `cuda:N`
 is used as given on every worker.
 
-**Nothing lost, nothing done twice.** With `--out DIR` every finished unit is written by the
-driver to `DIR/<key>.json` (`warpfrs.outputs.atomic_write`), with the fingerprint of the arguments
-that decide its result (not the device, the worker count or the summary's options). A run into a
-folder that already holds unit files needs `--resume`; it then skips the finished units, and a
-file of other arguments is refused in one line. A unit that raises is retried `RETRIES` times
-(Dask `retries=`); a unit whose worker dies is rescheduled on another worker, at most `RETRIES`
-times again (the scheduler's `allowed-failures`, set for `--workers`; a cluster's scheduler keeps
-its own, 3 by default; `worker-saturation` 1.0 so that a worker holds only the unit it runs and no
-innocent queued unit is blamed for its death). A unit that keeps failing is reported by key at the
-end while the rest complete: the command then prints the summary of what finished, writes no
-output file (a partial result is never mistaken for a whole one) and exits with status 2;
-`--resume` later retries only the failed units. The serial path catches a unit's exception the
-same way, without retries. The summary is computed from the unit results (the files, with
-`--out`), in the units' order, so it is the same whether the run was serial, parallel, resumed or
-had a worker killed (timings excepted). A progress bar counts the units. How a cluster is reached
-(one line, within a connect timeout, for any address that is not a Dask scheduler's):
-`scenarios.cluster`.
+**Nothing lost, nothing done twice.** With `--out DIR` every finished unit is written by the driver
+to `DIR/<key>.json` (`warpfrs.outputs.atomic_write`), with the fingerprint of the arguments that
+decide its result (not the device, the worker count or the summary's options) and of the content of
+the files it reads. A run into a folder that already holds unit files needs `--resume`; it then
+skips the finished units, after checking every file (a file of other arguments or inputs, copied
+under another unit's name, or changed is refused in one line). A unit that raises is retried
+`RETRIES` times (Dask `retries=`); a unit whose worker dies is rescheduled on another worker, at
+most `RETRIES` times again (the scheduler's `allowed-failures`, set for `--workers`; a cluster's
+scheduler keeps its own, 3 by default; `worker-saturation` 1.0 so that a worker holds only the unit
+it runs and no innocent queued unit is blamed for its death). A unit that keeps failing is reported
+by key at the end while the rest complete: the command then prints the summary of what finished,
+writes no output file (a partial result is never mistaken for a whole one) and exits with status 2;
+`--resume` later retries only the failed units. The serial path catches a unit's exception the same
+way, without retries. The summary is computed from the unit results (the files, with `--out`), in
+the units' order, so it is the same whether the run was serial, parallel, resumed or had a worker
+killed (timings excepted). A progress bar counts the units. What a unit file holds and what a
+resumed run accepts: `scenarios.unit_files`; how a cluster is reached (one line, within a connect
+timeout, for any address that is not a Dask scheduler's): `scenarios.cluster`.
 """
 import contextlib
-import hashlib
 import importlib
-import json
 import os
 import re
 import sys
@@ -60,27 +59,45 @@ from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
+from scenarios import unit_files
 from warpfrs.errors import InputError
 from warpfrs.outputs import check_parent
 from warpfrs.values import integer, integer_option, max_processes
 
 RETRIES = 2          # extra tries of a unit that raised, and worker deaths a unit may survive (--workers)
 KEEP = 2             # objects `memo` keeps per factory (e.g. engines of two grids)
+OUTPUT_FLAGS = ("json", "plot", "plot_twins", "rerun")  # the commands' output files (Options.outputs)
 KEY = re.compile(r"[A-Za-z0-9._-]+")
 _MEMO: dict = {}     # factory -> OrderedDict(args -> object), this process's
 
 
-def memo(factory: Callable, *args):
-    """`factory(*args)`, built once per process for these (hashable) arguments; the `KEEP` most
-    recently used per factory are kept."""
+def memo(factory: Callable, *args, fresh=()):
+    """`factory(*args)`, built once per process for these (hashable) arguments and the size and
+    modification time of the files `fresh` names (a folder: the files in it), so that a file
+    replaced in place, a recording or retrained weights, is read again (on a long-lived cluster's
+    workers too); the `KEEP` most recently used per factory are kept."""
     kept = _MEMO.setdefault(factory, OrderedDict())
-    if args in kept:
-        kept.move_to_end(args)
-        return kept[args]
-    value = kept[args] = factory(*args)
+    key = (args, tuple(stamp(path) for path in fresh))
+    if key in kept:
+        kept.move_to_end(key)
+        return kept[key]
+    value = kept[key] = factory(*args)
     while len(kept) > KEEP:
         kept.popitem(last=False)
     return value
+
+
+def stamp(path: str):
+    """(size, modification time in ns) of the file `path`, of each file in the folder `path`, or
+    None where there is none."""
+    try:
+        if os.path.isdir(path):
+            return tuple(sorted((e.name, e.stat().st_size, e.stat().st_mtime_ns) for e in os.scandir(path)
+                                if e.is_file()))
+        info = os.stat(path)
+    except OSError:
+        return None
+    return info.st_size, info.st_mtime_ns
 
 
 def forget() -> None:
@@ -92,17 +109,19 @@ def forget() -> None:
 @dataclass(frozen=True)
 class Recipe:
     """A picklable way to build an object in any process: `factory` ("module:qualified.name"),
-    called with `args`; `build` keeps it per process (`memo`)."""
+    called with `args`; `build` keeps it per process (`memo`) while the files it `reads` (paths,
+    e.g. checkpoints) stay as they are."""
 
     factory: str
     args: tuple = ()
+    reads: tuple = ()
 
     def build(self):
         module, _, name = self.factory.partition(":")
         target = importlib.import_module(module)
         for part in name.split("."):
             target = getattr(target, part)
-        return memo(target, *self.args)
+        return memo(target, *self.args, fresh=self.reads)
 
 
 def worker_index():
@@ -139,19 +158,23 @@ def process_device(requested: str) -> str:
 
 
 def scenes(folders: tuple):
-    """The recordings of `folders` (`predictor.data.samples.load_scenes`), read once per process."""
+    """The recordings of `folders` (`predictor.data.samples.load_scenes`), read once per process
+    while their files stay as they are."""
     from predictor.data.samples import load_scenes
 
-    return memo(load_scenes, tuple(folders))
+    return memo(load_scenes, tuple(folders), fresh=folders)
 
 
 @dataclass(frozen=True)
 class Unit:
-    """`fn(*args)`, a JSON-able dict; `key` names it (its file `<key>.json`), unique in a run."""
+    """`fn(*args)`, a JSON-able dict; `key` names it (its file `<key>.json`), unique in a run.
+    `check(result)`, where given, raises InputError when a stored result is not one this unit
+    gives (its sizes, what the driver already knows of it): a resumed run checks each file with it."""
 
     key: str
     fn: Callable
     args: tuple
+    check: Callable = None
 
 
 @dataclass(frozen=True)
@@ -164,6 +187,7 @@ class Options:
     out: str = None
     resume: bool = False
     progress: bool = True
+    outputs: tuple = ()  # (flag, path) of the command's output files, none of which may be a unit file
 
     @classmethod
     def from_args(cls, args, progress: bool = True) -> "Options":
@@ -180,7 +204,9 @@ class Options:
             raise InputError(f"--out {out}: exists and is not a folder")
         if out is not None:
             check_parent(out, "--out")
-        return cls(workers, cluster, out, bool(resume), progress)
+        outputs = tuple((f"--{name.replace('_', '-')}", getattr(args, name)) for name in OUTPUT_FLAGS
+                        if getattr(args, name, None) is not None)
+        return cls(workers, cluster, out, bool(resume), progress, outputs)
 
     @property
     def parallel(self) -> bool:
@@ -227,22 +253,19 @@ class Report:
         return 2
 
 
-def fingerprint(config: dict) -> str:
-    """A short digest of the arguments that decide the units' results (JSON, keys sorted)."""
-    text = json.dumps(config, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def run(units: list, config: dict, options: Options, desc: str = "units", client=None) -> Report:
+def run(units: list, config: dict, options: Options, desc: str = "units", client=None, inputs=()) -> Report:
     """Run the `units` (those not finished in `options.out` when resuming) where `options` says, or
-    on the Dask `client` given (`connect`; for several runs on one cluster); `config` the arguments
-    their results depend on (its `fingerprint` is in each unit file)."""
+    on the Dask `client` given (`connect`; for several runs on one cluster);
+    `config` the arguments their results depend on and `inputs` the files they read (recordings,
+    checkpoints): their `unit_files.fingerprint` is in each unit file."""
     keys = [u.key for u in units]
     bad = [k for k in keys if not KEY.fullmatch(k)]
     if bad or len(set(keys)) != len(keys):
         raise InputError(f"units: keys must be unique names of letters, digits, '.', '_' and '-', got {bad or keys}")
-    stamp = fingerprint(config)
-    done = _finished(units, stamp, options)
+    if options.out is not None:
+        unit_files.check_outputs(options.out, keys, options.outputs)
+    stamp = unit_files.fingerprint(config, inputs)
+    done = unit_files.finished(units, stamp, options.out, options.resume)
     report = Report({}, reused=list(done))
     pending = [u for u in units if u.key not in done]
     if options.out is not None:
@@ -265,45 +288,10 @@ def run(units: list, config: dict, options: Options, desc: str = "units", client
                 results[unit.key] = outcome
                 report.ran.append(unit.key)
                 if options.out is not None:
-                    _write(options.out, unit.key, stamp, outcome)
+                    unit_files.write(options.out, unit.key, stamp, outcome)
             bar.update(1)
     report.results = {k: results[k] for k in keys if k in results}
     return report
-
-
-def _finished(units, stamp: str, options: Options) -> dict:
-    """key -> result of the units already in `options.out`; InputError for files of another run or
-    files found without --resume."""
-    if options.out is None:
-        return {}
-    found = [u.key for u in units if os.path.isfile(_path(options.out, u.key))]
-    if found and not options.resume:
-        raise InputError(f"--out {options.out}: holds {len(found)} unit files of a run already; add --resume to "
-                         f"continue it, or name another folder")
-    done = {}
-    for key in found:
-        path = _path(options.out, key)
-        try:
-            with open(path) as fh:
-                stored = json.load(fh)
-            done[key], theirs = stored["result"], stored["fingerprint"]
-        except (ValueError, KeyError, TypeError):
-            raise InputError(f"--resume: {path} is not a unit file of warpfrs; remove it") from None
-        if theirs != stamp:
-            raise InputError(f"--resume: {path} was written with other arguments (fingerprint {theirs}, this run "
-                             f"{stamp}); repeat those arguments, or name another --out")
-    return done
-
-
-def _path(out: str, key: str) -> str:
-    return os.path.join(out, f"{key}.json")
-
-
-def _write(out: str, key: str, stamp: str, result: dict) -> None:
-    from warpfrs.outputs import atomic_write
-
-    with atomic_write(_path(out, key), "w") as fh:
-        json.dump({"key": key, "fingerprint": stamp, "result": result}, fh)
 
 
 def _reason(exc: BaseException) -> str:

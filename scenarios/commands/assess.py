@@ -13,6 +13,7 @@ from scenarios.commands.common import (
     confidence,
     finish,
     models,
+    run_inputs,
 )
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
@@ -81,7 +82,7 @@ def run(args) -> int:
         config = {"command": "assess", "folders": folders, "from": args.start, "to": args.stop,
                   "approaches": approaches, "collision": args.collision, "grid": grid.as_dict(),
                   "predictor": recipes.predictor, "confidence": beliefs and beliefs.as_dict()}
-        report = execution.run(units, config, options, "egos")
+        report = execution.run(units, config, options, "egos", inputs=run_inputs(folders, recipes))
         records = list(report.results.values())
     output = _print_output(records, single=len(units) == 1)
 

@@ -14,6 +14,7 @@ from scenarios.commands.common import (
     confidence,
     finish,
     models,
+    run_inputs,
 )
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
@@ -71,7 +72,7 @@ def run(args) -> int:
     config = {"command": "calibrate", "folders": folders, **{k: v for k, v in settings.items() if k != "device"},
               "approaches": approaches, "predictor": recipes.predictor, "chunk": calibration.CHUNK}
     start = time.perf_counter()
-    report = execution.run(units, config, options, "vehicle-time chunks")
+    report = execution.run(units, config, options, "vehicle-time chunks", inputs=run_inputs(folders, recipes))
     result = None
     if report.results:
         result = calibration.summarize(list(report.results.values()), settings, approaches, draws,

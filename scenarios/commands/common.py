@@ -81,9 +81,21 @@ def models(args, grid, options: execution.Options) -> Models:
         checkpoints.append(os.path.abspath(path))
     device = args.device if options.cluster is not None else resolve_device(args.device)
     recipes = Models(args.device if options.parallel else device,
-                     execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints)), grid)
+                     execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints), tuple(checkpoints)),
+                     grid)
     recipes.load_predictor()  # checked once, here: a unit would fail on it, and be retried on every worker
     return recipes
+
+
+def run_inputs(folders, recipes: Models) -> list:
+    """The files the units of a run read (their content is in the run's fingerprint,
+    ``scenarios.unit_files``): the recordings' CSV files in ``folders`` and the predictor's checkpoints."""
+    from predictor.data.highd import recording_numbers
+    from predictor.data.highd_format import file_names
+
+    recordings = [os.path.join(folder, name) for folder in folders for number in recording_numbers(folder)
+                  for name in file_names(number)]
+    return recordings + list(recipes.predictor.reads)
 
 
 def loop(args, markov_inits, keep_frs, stop_above=False, grid=None, progress=False) -> RiskLoop:

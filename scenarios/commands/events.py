@@ -13,6 +13,7 @@ from scenarios.commands.common import (
     loop,
     markov_names,
     models,
+    run_inputs,
     write_rerun,
 )
 from scenarios.cutin import CutIn
@@ -225,7 +226,7 @@ def _run_sweep(args, events, inits, title, x_key, group_key, grid, paper_lead=No
                   "stop_above": stop_above, "grid": recipes.grid.as_dict(), "predictor": recipes.predictor,
                   "confidence": beliefs and beliefs.as_dict()}
         units = sweep.units(events, twins, recipes, markov, args.collision, stop_above, beliefs)
-        report = execution.run(units, config, options, "events")
+        report = execution.run(units, config, options, "events", inputs=run_inputs((), recipes))
         pairs, twin_pairs = sweep.unit_runs(units, report.results)
     seconds = time.perf_counter() - start
     record = _print_sweep(pairs, twin_pairs, title, seconds, paper_lead) if pairs else None

@@ -2,7 +2,7 @@
 import time
 
 from scenarios import execution
-from scenarios.commands.common import OUTPUTS, check_outputs, finish, models
+from scenarios.commands.common import OUTPUTS, check_outputs, finish, models, run_inputs
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import CHOICES, select_grid
 from scenarios.guardian import metrics
@@ -62,7 +62,7 @@ def run(args) -> int:
     config = {"command": "guard", "seed": args.seed, "plan": plan, "grid": recipes.grid.as_dict(),
               "predictor": recipes.predictor}
     start = time.perf_counter()
-    report = execution.run(units(recipes, plan, episodes), config, options, "episodes")
+    report = execution.run(units(recipes, plan, episodes), config, options, "episodes", inputs=run_inputs((), recipes))
     record = summarize(episodes, report.results, plan) if report.results else None
     if record is not None:
         record["seconds"] = round(time.perf_counter() - start, 1)
