@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from cli_run import run_cli
 from fake_predictor import RecordingPredictor
 
 from predictor.confidence import Settings
@@ -134,12 +135,12 @@ def test_the_command_writes_json_and_figure_and_resumes(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, text", [
-    (["--ghosts", "0"], "--ghosts: must be an integer >= 1"),
+    (["--ghosts", "0"], "argument --ghosts: must be an integer from 1 to 1,000, got '0'"),
+    (["--seed", "-1"], "argument --seed: must be an integer from 0 to"),
     (["--lane-changes", "9"], "--lane-changes: 9 asked, the recordings hold 2"),
     (["--approaches", "predicted,oracle"], "--approaches: expected"),
     (["--confidence", "off"], "--confidence: the approach predicted_confidence needs settings"),
 ])
-def test_bad_arguments_give_one_line(argv, text, capsys):
-    assert main(["sequences", FIXTURE, "--device", "cpu"] + argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and text in err[0], err
+def test_bad_arguments_give_one_line(argv, text):
+    status, _, err = run_cli("sequences", FIXTURE, "--device", "cpu", *argv)
+    assert status == 2 and len(err) == 1 and text in err[0], err

@@ -6,13 +6,24 @@ import numpy as np
 
 from scenarios import execution, sequences
 from scenarios.approaches import parse_approaches
-from scenarios.commands.common import add_common_args, add_recording_grid, check_outputs, confidence, finish, models
+from scenarios.commands.common import (
+    add_common_args,
+    add_recording_grid,
+    check_outputs,
+    confidence,
+    finish,
+    models,
+    run_inputs,
+)
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import select_grid
 from scenarios.plots import twins_figure
 from scenarios.sweep import write_json
 from warpfrs.options import command_parser, flags_for
-from warpfrs.values import integer
+from warpfrs.values import integer_option, seed_option
+
+MAX_CHANGES = 100_000   # lane changes of one run
+MAX_GHOSTS = 1_000      # collision and near-miss ghosts each per lane change
 
 
 def register(sub, command: str, help: str) -> None:
@@ -23,11 +34,11 @@ def register(sub, command: str, help: str) -> None:
                 f"{sequences.LEAD:g} s before its first overlap or closest approach. Warning time: the first "
                 "overlap minus the first alarm; a near miss with an alarm is a false alarm (docs/real-traffic.md).")
     c.add_argument("folders", nargs="+", metavar="DIR", help="folders of highD-format recordings")
-    c.add_argument("--lane-changes", type=int, default=None, metavar="N",
+    c.add_argument("--lane-changes", type=integer_option(1, MAX_CHANGES), default=None, metavar="N",
                    help="lane changes drawn at random (default: every one)")
-    c.add_argument("--ghosts", type=int, default=10,
+    c.add_argument("--ghosts", type=integer_option(1, MAX_GHOSTS), default=10,
                    help="collision and near-miss ghosts each per lane change (default 10)")
-    c.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    c.add_argument("--seed", type=seed_option(), default=0, help="seed of every draw (default 0)")
     c.add_argument("--approaches", default=",".join(sequences.SEQUENCE_APPROACHES),
                    help=f"comma-separated: {', '.join(sequences.SEQUENCE_APPROACHES)} (default all; "
                         f"{sequences.CONFIDENT}: the predicted approach with the --confidence settings)")
@@ -42,9 +53,8 @@ def run(args) -> int:
     check_outputs(args)
     options = execution.Options.from_args(args)
     folders = tuple(os.path.abspath(folder) for folder in args.folders)
+    count, ghosts = args.lane_changes, args.ghosts  # checked as they were parsed
     with flags_for("lane_changes", "ghosts", "approaches", "confidence"):
-        count = None if args.lane_changes is None else integer(args.lane_changes, "lane_changes")
-        ghosts = integer(args.ghosts, "ghosts")
         approaches = parse_approaches(args.approaches, sequences.SEQUENCE_APPROACHES)
         scenes = execution.scenes(folders)
         grid = select_grid(args.grid, np.concatenate([t.velocity for s in scenes for t in s.tracks]))
@@ -56,7 +66,7 @@ def run(args) -> int:
     config = {"command": "sequences", "folders": folders, **settings, "approaches": approaches,
               "predictor": recipes.predictor}
     start = time.perf_counter()
-    report = execution.run(units, config, options, "lane changes")
+    report = execution.run(units, config, options, "lane changes", inputs=run_inputs(folders, recipes))
     result = None
     if report.results:
         result = sequences.summarize(list(report.results.values()), settings, drawn, time.perf_counter() - start)
