@@ -12,8 +12,9 @@ A resumed run takes a file only when it is a JSON object of that shape, its key 
 file copied under another unit's name is refused), its fingerprint is this run's, its digest
 matches (a file edited, cut short, re-keyed or of another version is refused) and the unit's
 `check` accepts its result (its sizes and what the driver already knows of it, e.g. the drawn
-vehicle-times and ghost outcomes of a calibration chunk: a file re-keyed and re-digested by hand). Each refusal is one
-line that names the file and says what to do; nothing runs before every file has been checked.
+vehicle-times and ghost outcomes of a calibration chunk: a file re-keyed and re-digested by
+hand). Each refusal is one line that names the file and says what to do; nothing runs before
+every file has been checked.
 An output file of the command (`--json`) may not be one of the unit files: they are the run's
 inputs when it is resumed.
 """
