@@ -3,8 +3,8 @@
 ``python -m scenarios.look`` (``make look``) writes each kind of recording of ``KINDS`` with its own
 command into OUT (default ``out/look/KIND.rrd``), opens it in this environment's ``rerun`` viewer
 and saves what the viewer shows as ``OUT/KIND.png``, with the time cursor paused at the first
-assessment where a P_col series raises an alarm (``alarm_time``: P_col >= 20 %; the largest P_col
-where none does).
+assessment where a P_col series of the event shown raises an alarm (``alarm_time``: P_col >= 20 %;
+the largest P_col where none does).
 
 The viewer runs headless: no window and no virtual screen, it draws offscreen through the
 machine's Vulkan driver. A Linux machine without a GPU needs Mesa's software driver
@@ -49,14 +49,18 @@ KINDS = (Kind("cutin", ("cutin",)),
 
 
 def alarm_time(path: str):
-    """The first assessment time (s) at which a P_col series of the recording ``path`` raises an
-    alarm (``scenarios.alarm``), else the time of its largest P_col; None without P_col."""
+    """The first assessment time (s) at which a P_col series of the recording ``path``'s first
+    event (the first tab; the first one recorded) raises an alarm (``scenarios.alarm``), else the
+    time of its largest P_col; None without P_col."""
     import rerun as rr
 
-    first, top = None, None
+    first, top, shown = None, None, None
     for chunk in rr.chunk.RrdReader(path).stream().to_chunks():
         name = chunk.entity_path
         if chunk.is_static or "/p_col/" not in name or name.endswith("/threshold"):
+            continue
+        shown = shown or name.split("/")[1]
+        if name.split("/")[1] != shown:
             continue
         batch = chunk.to_record_batch().to_pydict()
         for stamp, values in zip(batch.get("t", ()), batch.get("Scalars:scalars", ())):
@@ -80,6 +84,7 @@ def vulkan_missing():
 
 
 def free_port() -> int:
+    """A TCP port free on this machine now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -92,8 +97,18 @@ class HeadlessViewer:
         self.size, self.process, self.home = size, None, None
 
     def __enter__(self):
+        try:
+            return self.start()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+
+    def start(self):
         import rerun as rr
 
+        if not hasattr(rr, "Viewer"):
+            raise RuntimeError(f"rerun-sdk {rr.__version__} has no headless viewer control (rerun.Viewer): "
+                               f"pip install -U 'rerun-sdk>=0.47'")
         binary = os.path.join(os.path.dirname(sys.executable), "rerun")
         if not os.path.exists(binary):
             binary = shutil.which("rerun")
@@ -129,10 +144,11 @@ class HeadlessViewer:
                 time.sleep(0.5)
 
     def last_words(self) -> str:
+        """The viewer log's last error line."""
         self.log.flush()
         with open(self.log.name) as fh:
-            lines = [line.strip() for line in fh if "ERROR" in line or "panic" in line or "rror" in line]
-        return lines[-1][-200:] if lines else "see no error in its log"
+            lines = [line.strip() for line in fh if "rror" in line or "panic" in line]
+        return lines[-1][-200:] if lines else "no error in its log"
 
     def screenshot(self, rrd: str, at) -> bytes:
         """The viewer's picture of the recording ``rrd``, paused at time ``at`` (s) of timeline t."""
@@ -158,15 +174,17 @@ class HeadlessViewer:
         raise RuntimeError(f"the viewer returned no picture ({self.last_words()})")
 
     def __exit__(self, *exc):
-        if self.process is not None:
+        if self.process is not None and self.process.poll() is None:
             self.process.terminate()
             try:
                 self.process.wait(10)
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+        if self.process is not None:
             self.log.close()
-        shutil.rmtree(self.home, ignore_errors=True)
+        if self.home is not None:
+            shutil.rmtree(self.home, ignore_errors=True)
         return False
 
 
@@ -180,6 +198,7 @@ def write_recording(kind: Kind, path: str, device: str) -> bool:
 
 
 def parse(argv=None):
+    """The command line; exit status 2 naming the option for an unknown kind."""
     p = argparse.ArgumentParser(prog="python -m scenarios.look", description=__doc__.split("\n\n")[0])
     p.add_argument("--kinds", default=",".join(k.name for k in KINDS),
                    help=f"comma-separated kinds of recording (default all: {','.join(k.name for k in KINDS)})")
@@ -197,6 +216,7 @@ def parse(argv=None):
 
 
 def main(argv=None) -> int:
+    """Write the recordings, then their screenshots; exit status 1 when a recording was not written."""
     args = parse(argv)
     os.makedirs(args.out, exist_ok=True)
     paths, failed = {}, []

@@ -62,21 +62,23 @@ PLAN_LABELS = [f"t+{DT * k:.1f}" for k in range(1, STEPS + 1)]
 
 
 def heat_rgba(p: np.ndarray, vmax: float) -> np.ndarray:
-    """(..., 4) uint8 RGBA of the probabilities ``p``: alpha 0 at and below ``FLOOR``; above it
-    colour and opacity (0.4 .. 0.9) rise with log(p / FLOOR) / log(vmax / FLOOR)."""
+    """(..., 4) uint8 RGBA of the probabilities ``p``: (0, 0, 0, 0) at and below ``FLOOR``; above it
+    colour (``COLORMAP`` from 0.15 to 1) and opacity (0.4 .. 0.9) rise with log(p / FLOOR) /
+    log(vmax / FLOOR)."""
     from matplotlib import colormaps
 
     p = np.asarray(p, dtype=float)
     top = max(float(vmax), 10.0 * FLOOR)
     u = np.clip(np.log(np.maximum(p, FLOOR) / FLOOR) / np.log(top / FLOOR), 0.0, 1.0)
     rgba = colormaps[COLORMAP](0.15 + 0.85 * u)
-    rgba[..., 3] = np.where(p > FLOOR, 0.4 + 0.5 * u, 0.0)
+    rgba[..., 3] = 0.4 + 0.5 * u
+    rgba[p <= FLOOR] = 0.0       # clear (and all zero, which the recording stores compactly)
     return np.round(255 * rgba).astype(np.uint8)
 
 
 def scale_text(vmax: float) -> str:
     """The colour scale as a view's name states it."""
-    return f"cell probability, log colour {FLOOR:.1%} .. {vmax:.0%}, clear below {FLOOR:.1%}"
+    return f"cell probability, log colour {100 * FLOOR:.3g} % .. {100 * vmax:.3g} %, clear below {100 * FLOOR:.3g} %"
 
 
 def spaced_labels(centres, labels, taken=()) -> list:

@@ -272,11 +272,11 @@ def test_plan_labels_keep_clear_of_each_other_and_the_cars():
 
 
 def test_look_opens_on_the_first_alarm(pairs, recording):
-    """`python -m scenarios.look` pauses the viewer at the recording's first alarm of any approach."""
+    """`python -m scenarios.look` pauses the viewer at the first event's first alarm of any approach."""
     from scenarios.look import alarm_time, parse
 
-    firsts = [r.t20(a) for _, r in pairs for a in r.p_col if r.t20(a) is not None]
-    assert firsts and alarm_time(recording) == pytest.approx(min(firsts))
+    firsts = [pairs[0][1].t20(a) for a in pairs[0][1].p_col if pairs[0][1].t20(a) is not None]
+    assert firsts and alarm_time(recording) == pytest.approx(min(firsts))      # of the event in the first tab
     assert [k.name for k in parse(["--kinds", "assess,cutin"]).kinds] == ["assess", "cutin"]
     with pytest.raises(SystemExit) as exit_:
         parse(["--kinds", "cutin,nope"])
