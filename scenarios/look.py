@@ -18,6 +18,7 @@ A new kind of recording is one entry of ``KINDS``: its name and the command line
 """
 import argparse
 import glob
+import io
 import os
 import shutil
 import socket
@@ -42,10 +43,17 @@ class Kind:
     argv: tuple
 
 
+# Each kind at the command's defaults, but small where the defaults take long on a CPU: the sweep's
+# slowest and fastest ego (two events, two tabs, one colour range), assess's one approach the road
+# view draws on the ego whose neighbour raises the test files' largest predicted P_col (docs/rerun.md),
+# guard's first episode in which the predicted guardian at 20 % intervenes.
 KINDS = (Kind("cutin", ("cutin",)),
          Kind("rearend", ("rearend",)),
-         Kind("sweep", ("sweep", "--no-twins")),
-         Kind("assess", ("assess", "--recording", "data/ngsim-us101/test", "--ego", "20:29")))
+         Kind("sweep", ("sweep", "--no-twins", "--v-egos", "25,35", "--v-diffs", "4")),
+         Kind("assess", ("assess", "--recording", "data/ngsim-us101/test", "--ego", "20:29", "--approaches",
+                         "predicted")),
+         Kind("guard", ("guard", "--episodes", "2", "--clean", "1", "--systems", "predicted",
+                        "--thresholds", "predicted=0.2", "--rerun-episode", "cutin-0001")))
 
 
 def alarm_time(path: str):
@@ -194,7 +202,24 @@ def write_recording(kind: Kind, path: str, device: str) -> bool:
         os.remove(path)
     argv = [sys.executable, "-m", "warpfrs.cli", *kind.argv, "--device", device, "--rerun", path]
     print(f"look: {kind.name}: {' '.join(argv[2:])}", flush=True)
-    return subprocess.run(argv).returncode == 0
+    code = subprocess.run(argv).returncode
+    if code != 0:
+        print(f"look: {kind.name}: the command failed (exit status {code}); no {path}", flush=True)
+    return code == 0
+
+
+def shrink(png: bytes, width: int) -> bytes:
+    """The picture ``png`` scaled to ``width`` pixels wide and reduced to 256 colours (an octree
+    palette, no dithering: the heatmaps' colours and the text stay as drawn)."""
+    from PIL import Image
+
+    picture = Image.open(io.BytesIO(png)).convert("RGB")
+    height = round(picture.height * width / picture.width)
+    small = picture.resize((width, height), Image.LANCZOS).quantize(256, method=Image.Quantize.FASTOCTREE,
+                                                                    dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    small.save(out, format="PNG", optimize=True)
+    return out.getvalue()
 
 
 def parse(argv=None):
@@ -206,12 +231,16 @@ def parse(argv=None):
     p.add_argument("--device", default="cpu", help="--device of the commands (default cpu)")
     p.add_argument("--size", default="1600x1000", help="viewer size in points, WxH (default 1600x1000)")
     p.add_argument("--reuse", action="store_true", help="screenshot the recordings already in OUT, writing none")
+    p.add_argument("--width", type=int, help="reduce each screenshot to WIDTH pixels wide in 256 colours (docs/ "
+                                             "keeps them so; default: as the viewer draws it)")
     args = p.parse_args(argv)
     names = {k.name: k for k in KINDS}
     unknown = [n for n in args.kinds.split(",") if n not in names]
     if unknown:
         p.error(f"--kinds: unknown {', '.join(unknown)} (known: {', '.join(names)})")
     args.kinds = [names[n] for n in args.kinds.split(",")]
+    if args.width is not None and args.width < 16:
+        p.error(f"--width: expected at least 16 pixels, got {args.width}")
     return args
 
 
@@ -241,6 +270,7 @@ def main(argv=None) -> int:
                 at = alarm_time(path)
                 png = os.path.join(args.out, f"{name}.png")
                 picture = viewer.screenshot(path, at)
+                picture = picture if args.width is None else shrink(picture, args.width)
                 with atomic_write(png) as fh:
                     fh.write(picture)
                 when = "" if at is None else f" at t = {at:.2f} s"

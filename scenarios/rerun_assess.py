@@ -60,7 +60,7 @@ def layout(a, root: str, ids: list, vmax: float) -> rrb.Blueprint:
                                 contents=[f"{root}/vehicle_{vid}/p_col/{name}" for vid in ids]
                                 + [f"{root}/p_col/threshold"])
              for name in a.names]
-    return rrb.Blueprint(rrb.Vertical(road, *plots, row_shares=[2.4] + [1.0] * len(plots)), *rerun_log.panels())
+    return rrb.Blueprint(rrb.Vertical(road, *plots, row_shares=[2.0] + [1.2] * len(plots)), *rerun_log.panels())
 
 
 def log_boxes(rec, path: str, centres, sizes, colours, labels, radius: float) -> None:

@@ -54,11 +54,12 @@ FLOOR = 1e-3          # cell probability below which a heatmap is clear
 COLORMAP = "viridis"  # of the heatmaps, on a log scale from FLOOR to the recording's vmax
 COLOURS = {"ego": (40, 110, 220), "other": (220, 60, 40), "ego_plan": (120, 170, 240), "threshold": (90, 90, 90),
            "lanes": (170, 170, 170), "idle": (130, 130, 130)}
-RADII = {"car": 0.18, "plan": 0.05}          # m, box outlines
+RADII = {"car": 0.18, "plan": 0.05, "chosen": 0.3}   # m, box outlines and paths
 LABEL_GAP = (4.0, 1.2)   # m, along x and y: label anchors closer than this on both axes collide
 MARGIN = (4.0, 1.0)      # m around what a road view must hold
-DRAW_ORDER = {"heatmap": -20.0, "lanes": -10.0}   # below boxes (Rerun's default 2D order is 10 and up)
+DRAW_ORDER = {"heatmap": -20.0, "lanes": -10.0, "candidates": 5.0, "chosen": 25.0}   # defaults: boxes 10, lines 20
 PLAN_LABELS = [f"t+{DT * k:.1f}" for k in range(1, STEPS + 1)]
+RISK_SCALE = f"coloured by risk: green 0 %, yellow {100 * THRESHOLD:.0f} %, red 100 %; the chosen one thick, light blue"
 
 
 def heat_rgba(p: np.ndarray, vmax: float) -> np.ndarray:
@@ -209,11 +210,11 @@ def log_series_names(rec, event_name: str, approaches) -> None:
             rr.SeriesLines(names=f"{THRESHOLD:.0%} threshold", colors=COLOURS["threshold"]), static=True)
 
 
-def log_threshold(rec, event_name: str, times) -> None:
-    """The threshold at the first and last of ``times`` (s): one column, a line over the run."""
+def log_threshold(rec, event_name: str, times, level: float = THRESHOLD) -> None:
+    """The threshold ``level`` at the first and last of ``times`` (s): one column, a line over the run."""
     ends = [float(times[0]), float(times[-1])]
     rec.send_columns(f"{event_name}/p_col/threshold", indexes=[rr.TimeColumn("t", duration=ends)],
-                     columns=rr.Scalars.columns(scalars=[THRESHOLD, THRESHOLD]))
+                     columns=rr.Scalars.columns(scalars=[float(level)] * 2))
 
 
 def log_vehicles(rec, event_name: str, event, t: float) -> None:
@@ -269,15 +270,20 @@ def risk_colour(risk: float) -> tuple:
     return tuple(int(v) for v in np.round(mix))
 
 
-def log_candidates(rec, root: str, plans, risks, chosen: int) -> None:
-    """Candidate ego plans ``plans`` (C, K, 2) m, road frame, as paths coloured by their ``risks``
-    (C,) (``risk_colour``) at ``{root}/world/candidates``; the plan ``chosen`` (an index) drawn
-    thick and labelled with its risk at ``{root}/world/chosen``."""
+def log_candidates(rec, root: str, plans, risks, chosen: int, start=None) -> None:
+    """Candidate ego plans ``plans`` (C, K, 2) m, road frame, as thin paths coloured by their ``risks``
+    (C,) (``risk_colour``) at ``{root}/world/candidates``, each from ``start`` (2,), the ego's
+    position now, when given; the plan ``chosen`` (an index) at ``{root}/world/chosen``, thick in
+    the ego plan's colour above them, so that it stands out of any bundle of its own risk's
+    colour, labelled with its risk."""
     plans, risks = np.asarray(plans, dtype=float), np.asarray(risks, dtype=float)
+    if start is not None:
+        plans = np.concatenate([np.broadcast_to(np.asarray(start, dtype=float), (len(plans), 1, 2)), plans], axis=1)
     rec.log(f"{root}/world/candidates", rr.LineStrips2D(list(plans), colors=[risk_colour(r) for r in risks],
-                                                        radii=0.05))
-    rec.log(f"{root}/world/chosen", rr.LineStrips2D([plans[chosen]], colors=risk_colour(risks[chosen]), radii=0.2,
-                                                    labels=f"chosen: risk {risks[chosen]:.0%}"))
+                                                        radii=RADII["plan"], draw_order=DRAW_ORDER["candidates"]))
+    rec.log(f"{root}/world/chosen", rr.LineStrips2D([plans[chosen]], colors=COLOURS["ego_plan"], radii=RADII["chosen"],
+                                                    labels=f"chosen: risk {risks[chosen]:.0%}",
+                                                    draw_order=DRAW_ORDER["chosen"]))
 
 
 def log_run(rec, event, result, grid, vmax: float) -> None:

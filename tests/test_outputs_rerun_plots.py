@@ -239,6 +239,11 @@ def test_road_views_open_on_the_road_the_cars_the_plan_and_the_reach_set(pairs, 
             assert shown > 0
 
 
+def rgb(colours) -> list:
+    """(r, g, b) of Rerun's packed 0xRRGGBBAA colours."""
+    return [((c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255) for c in colours]
+
+
 def test_candidates_are_coloured_by_risk(tmp_path):
     import rerun as rr
 
@@ -250,12 +255,13 @@ def test_candidates_are_coloured_by_risk(tmp_path):
     rec.flush()
     rec.disconnect()
     rows = read_rows(path)
-    colours = rows["/ev/world/candidates"][0]["LineStrips2D:colors"]
-    rgb = [((c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255) for c in colours]
-    assert rgb == [(40, 190, 80), (235, 200, 40), (225, 40, 40)]           # green, yellow at 20 %, red
+    assert rgb(rows["/ev/world/candidates"][0]["LineStrips2D:colors"]) == [(40, 190, 80), (235, 200, 40),
+                                                                           (225, 40, 40)]   # green, yellow at 20 %, red
     chosen = rows["/ev/world/chosen"][0]
-    assert chosen["LineStrips2D:labels"] == ["chosen: risk 0%"] and chosen["LineStrips2D:colors"] == colours[:1]
+    assert chosen["LineStrips2D:labels"] == ["chosen: risk 0%"]
+    assert rgb(chosen["LineStrips2D:colors"]) == [rerun_log.COLOURS["ego_plan"]]
     assert np.allclose(chosen["LineStrips2D:strips"][0], plans[0])
+    assert chosen["LineStrips2D:draw_order"] > rows["/ev/world/candidates"][0]["LineStrips2D:draw_order"]
 
 
 def test_plan_labels_keep_clear_of_each_other_and_the_cars():
@@ -278,6 +284,94 @@ def test_look_opens_on_the_first_alarm(pairs, recording):
     firsts = [pairs[0][1].t20(a) for a in pairs[0][1].p_col if pairs[0][1].t20(a) is not None]
     assert firsts and alarm_time(recording) == pytest.approx(min(firsts))      # of the event in the first tab
     assert [k.name for k in parse(["--kinds", "assess,cutin"]).kinds] == ["assess", "cutin"]
-    with pytest.raises(SystemExit) as exit_:
-        parse(["--kinds", "cutin,nope"])
-    assert exit_.value.code == 2
+    for bad in (["--kinds", "cutin,nope"], ["--width", "4"]):
+        with pytest.raises(SystemExit) as exit_:
+            parse(bad)
+        assert exit_.value.code == 2
+
+
+def test_look_shrinks_a_screenshot_keeping_its_colours():
+    """`--width`: the picture scaled to that width in at most 256 colours, a flat colour kept to
+    within 3 of 255 a channel."""
+    import io
+
+    from PIL import Image
+
+    from scenarios.look import shrink
+
+    picture = np.zeros((100, 160, 3), np.uint8)
+    picture[:, :80] = rerun_log.COLOURS["ego"]
+    picture[:, 80:] = np.linspace(0, 255, 80)[None, :, None].astype(np.uint8)
+    png = io.BytesIO()
+    Image.fromarray(picture).save(png, format="PNG")
+    small = Image.open(io.BytesIO(shrink(png.getvalue(), 80)))
+    assert small.size == (80, 50) and small.mode == "P" and len(small.getcolors(256)) <= 256
+    kept = np.asarray(small.convert("RGB"))[25, 10].astype(int)
+    assert np.all(np.abs(kept - rerun_log.COLOURS["ego"]) <= 3)
+
+
+def guard_frames() -> list:
+    """A tiny guarded cut-in in highway-env's frame (y to the right, the middle lane at 4 m): the ego
+    at 30 m/s, the hazard cutting in 15 m ahead, a car beside the hazard's path and one far behind;
+    the system intervenes at decisions 3 .. 5 with three candidates."""
+    from scenarios.guardian.systems import Decision
+
+    frames = []
+    for i in range(13):
+        t = 0.2 * i
+        ego = np.array([100.0 + 30.0 * t, 4.0])
+        decision = Decision(None, 0.05 + 0.05 * i)
+        if 3 <= i <= 5:
+            tau = risk_loop.DT * np.arange(1, K + 1)
+            plans = np.stack([np.stack([ego[0] + (30.0 + a / 2 * tau) * tau, np.full(K, y)], 1)
+                              for a, y in ((-6.0, 4.0), (0.0, 0.0), (0.0, 4.0))])
+            decision = Decision("brake", decision.value, plans, np.array([0.02, 0.2, 0.9]), 0)
+        frames.append({"t": t, "ego": ego, "hazard": np.array([115.0 + 27.0 * t, 8.0 - 1.5 * t]),
+                       "others": np.array([[140.0 + 27.0 * t, 0.0], [ego[0] - 200.0, 0.0]]), "decision": decision})
+    return frames
+
+
+def test_guard_recording_opens_on_the_ego_the_hazard_and_the_candidates(tmp_path):
+    """The guard's road view follows the ego with y up; its framing holds the road's width, the ego,
+    the hazard and every candidate at every decision, not the whole traffic; candidates coloured by
+    risk on one stated scale, the chosen one thick and labelled, cleared when the driver drives."""
+    from scenarios.guardian.episodes import Episode
+    from scenarios.guardian.observe import BOUNDS, to_road
+    from scenarios.guardian.recording import write_episode
+
+    path, frames = str(tmp_path / "guard.rrd"), guard_frames()
+    write_episode(path, Episode("cutin", 0, 0), "predicted", 0.2, frames)
+    rows, views, root = read_rows(path), road_views(path), "/cutin-0000"
+    (name, contents, x_range, y_range), = views.values()
+    assert rerun_log.RISK_SCALE in name and contents == [f"{root}/world/**"]
+    assert inside(np.stack([np.zeros(len(BOUNDS)), -BOUNDS], 1), x_range, y_range)    # the road's full width
+    candidates = at_times(rows[f"{root}/world/candidates"], "LineStrips2D:strips")
+    colours = at_times(rows[f"{root}/world/candidates"], "LineStrips2D:colors")
+    for frame in frames:
+        t = round(frame["t"], 6)
+        x_ego = frame["ego"][0]
+        assert at_times(rows[f"{root}/view"], "Transform3D:translation")[t][0][:2] == pytest.approx([x_ego, 0.0])
+        for part in ("world/ego", "world/hazard"):
+            assert inside(view_frame_points(rows, root, part, t), x_range, y_range), (part, t)
+        far = view_frame_points(rows, root, "world/traffic", t)[1]
+        assert not inside(far, x_range, y_range)                         # the car 200 m behind is not framed
+        if frame["decision"].plans is None:
+            assert t not in candidates
+            continue
+        strips = np.array(candidates[t])                                     # each from the ego now
+        assert np.allclose(strips[:, 0], to_road(frame["ego"])) and np.allclose(strips[:, 1:],
+                                                                                to_road(frame["decision"].plans))
+        assert inside((strips.reshape(-1, 2) - (x_ego, 0.0)) * (1, -1), x_range, y_range)
+        assert rgb(colours[t]) == [rerun_log.risk_colour(r) for r in frame["decision"].risks]
+    cleared = [round(seconds(r["t"]), 6) for r in rows[f"{root}/world/candidates"] if r.get("Clear:is_recursive")]
+    assert cleared == [round(f["t"], 6) for f in frames if f["decision"].plans is None]
+    chosen = [r for r in rows[f"{root}/world/chosen"] if r.get("LineStrips2D:labels")]
+    assert len(chosen) == 3 and chosen[0]["LineStrips2D:labels"] == ["chosen: risk 2%"]
+    thin = [r["LineStrips2D:radii"][0] for r in rows[f"{root}/world/candidates"] if r.get("LineStrips2D:radii")]
+    assert len(thin) == 3 and chosen[0]["LineStrips2D:radii"][0] > max(thin)
+    hazard = at_times(rows[f"{root}/world/hazard"], "Boxes2D:labels")
+    assert set(map(tuple, hazard.values())) == {("cutin",)}
+    nominal = at_times(rows[f"{root}/p_col/nominal"], "Scalars:scalars")
+    assert [nominal[round(f["t"], 6)][0] for f in frames] == pytest.approx([f["decision"].value for f in frames])
+    level = [r["Scalars:scalars"] for r in rows[f"{root}/p_col/threshold"] if not r["static"]]
+    assert level == [[0.2], [0.2]]

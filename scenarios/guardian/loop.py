@@ -146,6 +146,8 @@ def _finish(branch: Branch) -> Outcome:
 
 
 def _frame(world, decision) -> dict:
-    """What a recording draws of one decision: the time, every box, the decision."""
-    return {"t": world.time, "ego": np.array(world.ego.position),
-            "others": np.array([v.position for v in world.others]), "decision": decision}
+    """What a recording draws of one decision: the time, the ego's, the hazard's (None without one)
+    and the other vehicles' positions, the decision."""
+    hazard = None if world.hazard is None else np.array(world.hazard.position)
+    return {"t": world.time, "ego": np.array(world.ego.position), "hazard": hazard,
+            "others": np.array([v.position for v in world.others if v is not world.hazard]), "decision": decision}
