@@ -33,6 +33,7 @@ from warpfrs.outputs import atomic_write
 
 STARTUP = 60.0   # s the viewer gets to answer
 LOADING = 60.0   # s a recording gets to load
+SETTLE = 60.0    # s the picture gets to stop changing
 
 
 @dataclass(frozen=True)
@@ -158,8 +159,10 @@ class HeadlessViewer:
             lines = [line.strip() for line in fh if "rror" in line or "panic" in line]
         return lines[-1][-200:] if lines else "no error in its log"
 
-    def screenshot(self, rrd: str, at) -> bytes:
-        """The viewer's picture of the recording ``rrd``, paused at time ``at`` (s) of timeline t."""
+    def screenshot(self, rrd: str, at) -> tuple:
+        """The viewer's picture of the recording ``rrd``, paused at time ``at`` (s) of timeline t, and
+        whether it settled: the viewer keeps drawing what it ingests after it stops loading (on a
+        software renderer, seconds later), so pictures are taken until two in a row are the same."""
         if self.viewer.get_state().recordings:
             self.viewer.close("all")
         self.viewer.open(os.path.abspath(rrd))
@@ -170,16 +173,19 @@ class HeadlessViewer:
         self.wait(loaded, LOADING, "load the recording")
         if at is not None:
             self.viewer.set_time("t", duration=float(at), play_state="paused")
-        time.sleep(1.0)
-        for _ in range(4):       # a busy viewer may drop a request or answer without a picture
+        last, end = b"", time.monotonic() + SETTLE
+        while time.monotonic() < end:
+            time.sleep(1.0)
             try:
-                png = self.viewer.take_screenshot()
-            except OSError:         # ConnectionError, TimeoutError
+                png = self.viewer.take_screenshot() or b""
+            except OSError:         # ConnectionError, TimeoutError: a busy viewer may drop a request
                 png = b""
-            if png:
-                return png
-            time.sleep(2.0)
-        raise RuntimeError(f"the viewer returned no picture ({self.last_words()})")
+            if png and png == last:
+                return png, True
+            last = png or last
+        if not last:
+            raise RuntimeError(f"the viewer returned no picture ({self.last_words()})")
+        return last, False
 
     def __exit__(self, *exc):
         if self.process is not None and self.process.poll() is None:
@@ -269,12 +275,13 @@ def main(argv=None) -> int:
             for name, path in paths.items():
                 at = alarm_time(path)
                 png = os.path.join(args.out, f"{name}.png")
-                picture = viewer.screenshot(path, at)
+                picture, settled = viewer.screenshot(path, at)
                 picture = picture if args.width is None else shrink(picture, args.width)
                 with atomic_write(png) as fh:
                     fh.write(picture)
                 when = "" if at is None else f" at t = {at:.2f} s"
-                print(f"look: wrote {png} (the viewer{when})")
+                still = "" if settled else f"; it still changed after {SETTLE:.0f} s, the last picture kept"
+                print(f"look: wrote {png} (the viewer{when}{still})")
     except RuntimeError as exc:
         print(f"look: screenshots skipped: {exc}")
     return 1 if failed else 0
