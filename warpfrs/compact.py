@@ -1,0 +1,81 @@
+"""The CPU's real-time steps (`kernels/compact.py`): each vehicle's K moves in one thread, over the
+cells with mass, the vehicles of a call spread over the CPU's cores.
+
+Warp runs a CPU launch's threads one after another, but a launch releases the interpreter lock,
+so launches from several Python threads run at once: `CompactSteps` splits a call's vehicles into
+one contiguous group per core and launches each group from its own thread (the calling thread
+takes the first). Each vehicle has its own rows of every buffer, so the groups share nothing
+they write.
+
+Transfers of less than `FLOOR` are not made; the kernel returns the mass so left behind per
+move, which bounds how much any later step's P_k (and any cell) can differ from the complete
+step. A vehicle whose bound exceeds `BUDGET` is moved again with nothing left behind, so a
+call's P_k never differ from the complete steps' by more than `BUDGET`: a tenth of the float32
+rounding that the engine's own sums carry (~1e-7).
+"""
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from warpfrs.kernels import compact
+
+FLOOR = 1e-14  # the smallest transfer made (probability mass)
+BUDGET = 1e-8  # the most mass a vehicle's moves may leave behind; beyond it they are redone completely
+
+_POOL = {}  # the process' worker threads, made on first use: one fewer than the cores
+
+
+def _workers(threads: int):
+    if threads not in _POOL:
+        _POOL[threads] = ThreadPoolExecutor(threads, thread_name_prefix="warpfrs-cpu")
+    return _POOL[threads]
+
+
+class CompactSteps:
+    """The K moves of up to `batch` vehicles per call on the CPU, with per-vehicle scratch.
+
+    threads: how many launches run at once (default: the CPU's cores, at most one per vehicle);
+    floor: the smallest transfer made (0: every one)."""
+
+    def __init__(self, engine, steps: int, batch: int, threads: int = None, floor: float = FLOOR):
+        wp, g = engine.wp, engine.grid
+        self.engine, self.steps, self.batch, self.floor = engine, steps, batch, float(floor)
+        self.threads = max(1, min(threads or os.cpu_count() or 1, batch))
+        nvel, plane = g.vx.n * g.vy.n, g.x.n * g.y.n
+        empty = np.array(compact.EMPTY, dtype=np.int32)
+        self._rows = wp.array(np.tile(empty, (batch, steps + 1, nvel, 1)), dtype=wp.vec4i, device="cpu")
+        self._span = wp.array(np.tile(empty, (batch, steps + 1, 1)), dtype=wp.vec4i, device="cpu")
+        self._at = wp.zeros((batch, plane), dtype=wp.vec2i, device="cpu")  # a velocity cell's cells, heaviest first
+        self._mass = wp.zeros((batch, plane), dtype=wp.float32, device="cpu")
+        wp.load_module(compact, device="cpu")  # (compiled here, not by two threads at once)
+
+    def launch(self, p, q, cells, cell_mass, ego, absorb, summary, count: int) -> None:
+        """Move vehicles 0..count - 1 (see `compact.propagate` for the arguments; p flattened,
+        cells and cell_mass INITIAL_CELLS a vehicle), then redo completely those whose moves
+        left more than BUDGET behind."""
+        args = (p, q, cells, cell_mass, ego, absorb, summary)
+        bounds = np.linspace(0, count, min(self.threads, count) + 1).astype(int)
+        groups = [(int(lo), int(hi - lo)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        pending = [_workers(self.threads - 1).submit(self._launch, args, first, n, self.floor)
+                   for first, n in groups[1:]] if len(groups) > 1 else []
+        self._launch(args, *groups[0], self.floor)
+        for job in pending:
+            job.result()
+        if self.floor > 0:
+            left = summary.numpy()[:count, 2 * self.steps:].sum(axis=1)
+            for b in np.flatnonzero(left > BUDGET):
+                self._launch(args, int(b), 1, 0.0)
+
+    def _launch(self, args, first: int, n: int, floor: float) -> None:
+        p, q, cells, cell_mass, ego, absorb, summary = args
+        e = self.engine
+        e.wp.launch(compact.propagate, dim=n, device="cpu", inputs=[
+            e.lattice, first, self.steps, p, e.admissible_device(), q, cells, cell_mass, cells.shape[0] // self.batch,
+            ego, absorb, floor, self._rows, self._span, self._at, self._mass, summary])
+
+    def marginals(self, p, marginal) -> None:
+        """Add the last call's FRS summed over velocities to marginal (batch, K + 1, nx ny)."""
+        e = self.engine
+        e.wp.launch(compact.marginals, dim=(self.batch, self.steps + 1), device="cpu",
+                    inputs=[e.lattice, self.steps, p, self._rows, self._span, marginal])
