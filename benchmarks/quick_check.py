@@ -7,10 +7,14 @@ G plans against the batch's last call; off by default, so that the default run t
 bench timed before plan scoring existed).
 
     python benchmarks/quick_check.py [--device cuda:0] [--vehicles 64] [--repeat 50]
-        [--grids paper,moving] [--collisions product,first_hit] [--candidates 0] [--no-first-launch]
-        [--out FILE]
+        [--grids paper,moving] [--collisions product,first_hit] [--kernels compact,auto] [--candidates 0]
+        [--no-first-launch] [--out FILE]
+
+--kernels: the real-time rows for each of these step kernels (`LaunchForm`; default: the device's
+own), named "<grid> <collision> <name> <kernel>" after the first.
 """
 import argparse
+import itertools
 import json
 import statistics
 import sys
@@ -26,7 +30,7 @@ from warpfrs.engine import Engine
 from warpfrs.grid import Grid, Inputs
 from warpfrs.initial import Initial
 from warpfrs.models import MarkovModel
-from warpfrs.realtime import RealtimeFRS
+from warpfrs.realtime import LaunchForm, RealtimeFRS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: the checkout holds `benchmarks`
 from benchmarks.bench import (  # noqa: E402
@@ -49,6 +53,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=50)
     ap.add_argument("--grids", default="paper,moving", help="grids of the real-time rows (Grid presets)")
     ap.add_argument("--collisions", default="product", help="collision modes of the real-time rows")
+    ap.add_argument("--kernels", help="step kernels of the real-time rows (default: the device's own)")
     ap.add_argument("--candidates", type=int, default=0, help="plans of the scoring rows (default 0: none)")
     ap.add_argument("--first-launch", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--out", help="also write the rows measured so far to this JSON file after each one")
@@ -60,20 +65,22 @@ def main() -> None:
             out["first_launch_cold_s"] = first_launch(device, cache)
             out["first_launch_warm_s"] = first_launch(device, cache)
     model, ego = bench_model(5), ego_plan(5, 0.4)
+    kernels = args.kernels.split(",") if args.kernels else [None]
     for grid in args.grids.split(","):
         engine = Engine(getattr(Grid, grid)(), Inputs.paper(), Constraints(), 0.4, "split", device)
         wp = engine.wp
         sync = lambda: wp.synchronize_device(device)  # noqa: E731
         for collision in args.collisions.split(","):
-            for name, count in (("one", 1), ("batch", args.vehicles)):
+            for (name, count), kernel in itertools.product((("one", 1), ("batch", args.vehicles)), kernels):
                 states = fleet_states(engine.grid, count)
-                realtime = RealtimeFRS(engine, 5, batch=len(states), collision=collision)
+                form = LaunchForm.default(device, count, kernel=kernel)
+                realtime = RealtimeFRS(engine, 5, batch=len(states), collision=collision, form=form)
                 call = lambda: realtime.assess([model] * len(states), states, [ego] * len(states))  # noqa: E731
                 call()  # compiles, and on CUDA captures the graph
-                out[f"{grid} {collision} {name}"] = {
-                    "vehicles": len(states), "states": engine.grid.size,
-                    "call_ms": statistics.median(timed(call, args.repeat, sync)),
-                    "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
+                row = f"{grid} {collision} {name}" + ("" if kernel == kernels[0] else f" {kernel}")
+                out[row] = {"kernel": form.kernel, "vehicles": len(states), "states": engine.grid.size,
+                            "call_ms": statistics.median(timed(call, args.repeat, sync)),
+                            "replay_ms": statistics.median(timed(realtime.replay, args.repeat, sync))}
                 keep(out, args.out)
             if args.candidates and collision == "product":  # (`realtime` holds the batch's last call)
                 out[f"{grid} score"] = score_rows(realtime, [model] * len(states), states, args.candidates,
@@ -84,7 +91,10 @@ def main() -> None:
     x = np.random.default_rng(0).random(engine.grid.size).astype(np.float32)
     out["torch_csr_step_ms"], _ = time_torch_peer(transition_triplets(engine), engine, q0, x / x.sum(),
                                                   "cuda" if device.startswith("cuda") else "cpu", args.repeat)
-    out["ratio_torch_5_steps_to_one_call"] = 5 * out["torch_csr_step_ms"] / out[f"{grid} {collision} one"]["call_ms"]
+    for kernel in kernels:
+        suffix = "" if kernel == kernels[0] else f" {kernel}"
+        out["ratio_torch_5_steps_to_one_call" + suffix] = (
+            5 * out["torch_csr_step_ms"] / out[f"{grid} {collision} one{suffix}"]["call_ms"])
     keep(out, args.out)
     p0 = Initial(state=INITIAL_STATE).distribution(engine.grid, "split")
 

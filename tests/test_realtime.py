@@ -1,6 +1,6 @@
 """The real-time path (preallocated buffers, CUDA graphs where present) gives the engine's answer,
-with either step kernel, either launch form of the scatter kernel, and the factored kernel with
-its first moves scattered."""
+with every step kernel, either launch form of the scatter kernel, the factored kernel with its
+first moves scattered, and the CPU's compact steps."""
 import numpy as np
 import pytest
 import random_cases
@@ -18,23 +18,27 @@ from warpfrs.kernels import lattice
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import PredictedModel
 from warpfrs.realtime import LaunchForm, RealtimeFRS
+from warpfrs.realtime.form import ON_THE_CPU
 
 # RealtimeFRS arguments: the scatter kernel over the states with mass and over support regions (its
 # CUDA launch), the factored kernel (always over regions) alone and with its first two moves
-# scattered (its CUDA default for one vehicle), and the CPU's per-move choice between them
+# scattered (its CUDA default for one vehicle), the CPU's per-move choice between them, and the
+# CPU's one thread per vehicle over the cells with mass (its default; and making every transfer,
+# the vehicles split over two threads)
 FORMS = [{"kernel": "scatter", "boxes": False}, {"kernel": "scatter", "boxes": True},
-         {"kernel": "factored", "scatter_moves": 0}, {"kernel": "factored", "scatter_moves": 2}, {"kernel": "auto"}]
+         {"kernel": "factored", "scatter_moves": 0}, {"kernel": "factored", "scatter_moves": 2}, {"kernel": "auto"},
+         {"kernel": "compact"}, {"kernel": "compact", "floor": 0.0, "threads": 2}]
 
 
 def forms(device):
-    return [form for form in FORMS if form["kernel"] != "auto" or device == "cpu"]
+    return [form for form in FORMS if form["kernel"] not in ON_THE_CPU or device == "cpu"]
 
 
 @pytest.fixture(params=FORMS, ids=["-".join(f"{key}={value}" for key, value in form.items()) for form in FORMS])
 def form(request, device):
     """RealtimeFRS arguments of one form that runs on `device`."""
     if request.param not in forms(device):
-        pytest.skip("the per-move choice runs on the CPU only")
+        pytest.skip("this form runs on the CPU only")
     return request.param
 
 

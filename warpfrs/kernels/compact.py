@@ -13,7 +13,7 @@ independent threads, so a caller may split a call's vehicles over several launch
 Cells holding less than `floor` are not moved (their mass stays counted at their own step); the
 mass so left behind, per step, is returned, so that the caller can bound what it changes (at
 most that much at any later step) and rerun with floor 0 where the bound is too loose. The
-landings are those of the factored step (`factored.landing`): one position shift and fraction
+landings are those of the factored step (`landing.landing`): one position shift and fraction
 per velocity and input, as the scatter kernel computes them cell by cell.
 
 A launch begins by clearing what the vehicle's previous launch wrote (its rows), so that p need
@@ -21,7 +21,7 @@ not be zeroed between calls: `rows` and `span` must start empty (`EMPTY`)."""
 import warp as wp
 
 from warpfrs.kernels.collision import overlap_span
-from warpfrs.kernels.factored import landing
+from warpfrs.kernels.landing import landing
 from warpfrs.kernels.lattice import Absorb, Lattice, axis_targets, centre, flat, sped
 
 wp.set_module_options({"enable_backward": False})

@@ -26,7 +26,8 @@ from warpfrs.kernels import factored, first_moves, reductions
 from warpfrs.kernels import steps as step_kernels
 from warpfrs.models import BoxIntegrals, PredictedModel
 from warpfrs.realtime.base import INITIAL_CELLS, Call, Realtime
-from warpfrs.realtime.form import LaunchForm
+from warpfrs.realtime.compact import CompactSteps
+from warpfrs.realtime.form import ON_THE_CPU, LaunchForm
 from warpfrs.realtime.regions import velocity_sources
 from warpfrs.values import integer
 
@@ -56,8 +57,8 @@ class RealtimeFRS(Realtime):
                  ego: Vehicle = None, collision: str = "product", form: LaunchForm = None):
         K, B, self.modes = integer(steps, "steps"), integer(batch, "batch"), integer(modes, "modes")
         self.form = form or LaunchForm.default(engine.device, B)
-        if self.form.kernel == "auto" and engine.device != "cpu":
-            raise InputError("kernel: 'auto' chooses each step on the host, so it runs on the CPU only")
+        if self.form.kernel in ON_THE_CPU and engine.device != "cpu":
+            raise InputError(f"kernel: {self.form.kernel!r} runs on the CPU only")
         if self.form.schedule is not None and len(self.form.schedule) != K:
             raise InputError(f"schedule: a choice per move ({K}) for kernel 'auto' only")
         self._scatter_moves = min(self.form.scatter_moves, K)
@@ -68,9 +69,10 @@ class RealtimeFRS(Realtime):
             raise BatchTooLarge(f"batch: {B} vehicles exceed the kernels' 32-bit indexing on this grid; "
                                 f"split the batch (at most {(INDEX_LIMIT - 1) // per_vehicle} a call)")
         engine.check_budget(K)
-        shares = B * K * n_u * nvel if self.form.kernel != "scatter" else 0
-        check_memory({dev: 4 * (2 * B * per_vehicle + shares)}, "batch", f"a batch of {B} vehicles x {K} steps",
-                     BatchTooLarge)
+        compact = self.form.kernel == "compact"
+        shares = B * K * n_u * nvel if self.form.kernel in ("factored", "auto") else 0
+        need = 4 * B * (n * (K + 1) + 4 * (K + 1) * nvel) if compact else 4 * (2 * B * per_vehicle + shares)
+        check_memory({dev: need}, "batch", f"a batch of {B} vehicles x {K} steps", BatchTooLarge)
         super().__init__(engine, K, B, collision, vehicle, ego, [~engine.admissible_table().any(axis=2)] * K, 3 * K)
         # the summary: P_k, the stuck mass of each step, unforeseen stuck cells per step
         self._over_regions = self.form.kernel == "factored" or self.form.boxes
@@ -89,11 +91,14 @@ class RealtimeFRS(Realtime):
         self._p_flat = self._p.reshape((B * (K + 1) * n,))
         self._absorb = self._absorber(self.collision == "first_hit")
         self._exact = {}  # the last call's vehicles recomputed exactly: b -> (P_k, marginals)
-        if self.form.kernel != "scatter":  # the factored step: its kernels, tables and shares q(u) / Z(v)
+        if compact:  # each vehicle's moves in one thread
+            self._compact = CompactSteps(engine, K, B, self.form.threads, self.form.floor)
+        self._staged_count = 0  # vehicles of the staged call
+        if self.form.kernel in ("factored", "auto"):  # the factored step: its kernels, tables and shares q(u) / Z(v)
             self._kernels, self._bits = self._specialised()
             self._tables = velocity_sources(engine)
             self._c = wp.zeros(B * K * n_u * nvel, dtype=wp.float32, device=dev)
-        if self.form.kernel != "factored":  # the scatter's off-grid, stuck and absorbed mass, spread over buckets
+        if self.form.kernel in ("scatter", "auto"):  # the scatter's off-grid, stuck and absorbed mass, in buckets
             self._outside, self._stuck, self._hit = (wp.zeros((B, K + 1, BUCKETS), dtype=wp.float64, device=dev)
                                                      for _ in range(3))
         self._vehicle_offsets = np.arange(B) * (K + 1) * n
@@ -123,11 +128,15 @@ class RealtimeFRS(Realtime):
         host["cell_index"][:cells] = np.where(call.weight > 0, flat, -1).ravel()
         host["cell_mass"][:cells] = call.weight.ravel()
         host["cell_index"][cells:] = -1  # unused slots: no initial cells, nothing to place
+        self._staged_count = count
 
     def _finish(self, call: Call) -> np.ndarray:
         K, count = self.steps, len(call.states)
         summary = self._summary.host[:count]
         p_step = summary[:, :K].copy()
+        if self.form.kernel == "compact":  # (exact by itself: its last columns hold the mass left behind)
+            self._exact = {}
+            return p_step
         unforeseen = ~call.regions[-1] & ((summary[:, K:2 * K] > 0) | (summary[:, 2 * K:] > 0))
         self._exact = {int(b): self._exactly(b, call.states[b], call.plans[b], call.vehicles[b])
                        for b in np.flatnonzero(unforeseen.any(axis=1))}
@@ -137,6 +146,9 @@ class RealtimeFRS(Realtime):
 
     def _launch_marginals(self, marginal) -> None:
         e, g = self.engine, self.engine.grid
+        if self.form.kernel == "compact":
+            self._compact.marginals(self._p_flat, marginal)
+            return
         self._wp.launch(reductions.region_marginal, dim=(self.batch, self.steps + 1, g.vx.n * g.vy.n),
                         device=e.device, inputs=[e.lattice, self._p, self._all_regions(), marginal])
         for b, (_, frs) in self._exact.items():  # (recomputed on the host)
@@ -186,7 +198,7 @@ class RealtimeFRS(Realtime):
 
     def _allocate(self, capacity: np.ndarray) -> None:
         """The factored kernel's intermediate h, ax rows of the largest mid launch's columns."""
-        if self.form.kernel != "scatter":
+        if self.form.kernel in ("factored", "auto"):
             columns = int(capacity[self.steps + 1:2 * self.steps + 1].max())
             self._h = self._wp.zeros(self.engine.inputs.ax.n * columns, dtype=self._wp.float32,
                                      device=self.engine.device)
@@ -215,6 +227,9 @@ class RealtimeFRS(Realtime):
         B, K, n_u = self.batch, self.steps, e.inputs.size
         v = self._in.views
         kernel = self.form.kernel
+        if kernel == "compact":
+            self._record_compact()
+            return
         if kernel != "factored":
             for arr in (self._p, self._outside, self._stuck, self._hit):
                 arr.zero_()
@@ -244,6 +259,16 @@ class RealtimeFRS(Realtime):
         if kernel != "factored":
             wp.launch(reductions.summarise, dim=self._stuck.shape, inputs=[self._stuck, self._hit, summary],
                       device=dev)
+        self._read_back()
+
+    def _record_compact(self) -> None:
+        """The call on the CPU: the box probabilities, then each vehicle's moves and P_k
+        (`CompactSteps`; it clears what the last call wrote, so p is not zeroed)."""
+        v, staged = self._in.views, self._in.staged
+        self._place(self._p_flat, staged["cell_index"], staged["cell_mass"])  # (and the inputs copied over)
+        self._boxes.launch(v["weights"], v["mean"], v["std"], v["rho"], self._q)
+        self._compact.launch(self._p_flat, self._q, v["cell_index"], v["cell_mass"], v["ego"], self._absorb,
+                             self._summary.device, self._staged_count)
         self._read_back()
 
     def _factored_now(self, k: int) -> bool:
