@@ -86,6 +86,7 @@ def packed(rgb) -> int:
 
 
 def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian, tmp_path):
+    from scenarios import rerun_log
     from scenarios.guardian.recording import write_episode
     from scenarios.rerun_log import risk_colour
 
@@ -98,18 +99,18 @@ def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian,
     assert all(d.value < 0.05 for d in calm)
     write_episode(str(tmp_path / "g.rrd"), CRASHING_CUTIN, "predicted", 0.05, out.frames)
     rows, root = read_rows(str(tmp_path / "g.rrd")), f"/{CRASHING_CUTIN.key}"
-    assert f"{root}/world/ego" in rows and f"{root}/value/nominal" in rows
+    assert f"{root}/world/ego" in rows and f"{root}/p_col/nominal" in rows
     colours = at_times(rows[f"{root}/world/candidates"], "LineStrips2D:colors")
     thin = at_times(rows[f"{root}/world/candidates"], "LineStrips2D:radii")
     chosen = {name: at_times(rows[f"{root}/world/chosen"], f"LineStrips2D:{name}")
               for name in ("colors", "radii", "labels", "strips")}
     assert len(colours) == len(acting)
-    for frame in acting:   # every candidate in its risk's colour; the chosen one thicker, labelled, its path
+    for frame in acting:   # each candidate in its risk's colour; the chosen one thicker, plan-coloured, labelled
         d, t = frame["decision"], round(frame["t"], 6)
         assert colours[t] == [packed(risk_colour(r)) for r in d.risks]
-        assert chosen["colors"][t] == [packed(risk_colour(d.risks[d.chosen]))]
+        assert chosen["colors"][t] == [packed(rerun_log.COLOURS["ego_plan"])]
         assert chosen["radii"][t][0] > 2 * thin[t][0] and f"{d.risks[d.chosen]:.0%}" in chosen["labels"][t][0]
-        np.testing.assert_allclose(chosen["strips"][t][0], to_road(d.plans[d.chosen]), atol=1e-4)
+        np.testing.assert_allclose(chosen["strips"][t][0][1:], to_road(d.plans[d.chosen]), atol=1e-4)  # (from the ego)
     assert max(len(set(c)) for c in colours.values()) > 1          # risks differ, and so do the colours
 
 
