@@ -13,8 +13,8 @@ import warp as wp
 
 from warpfrs.kernels.compact import FAR, inside, overlap_box
 from warpfrs.kernels.landing import landing
-from warpfrs.kernels.lattice import Absorb, Lattice, Sources, axis_targets, centre, region_cell, row_start, sped
-from warpfrs.kernels.markov_mix import per_shape
+from warpfrs.kernels.lattice import Absorb, Lattice, Sources, axis_targets, centre, region_cell, sped
+from warpfrs.kernels.markov import per_shape
 from warpfrs.kernels.markov_region import region_slot
 
 wp.set_module_options({"enable_backward": False})
@@ -40,12 +40,10 @@ def cover(store: wp.array(dtype=float), planes: int, S: Sources, offsets: wp.arr
     n = S.n[row]
     if ivx < lo[2] or ivx >= lo[2] + n[2] or ivy < lo[3] or ivy >= lo[3] + n[3]:
         return
-    x_start = row_start(S, row, 0, ivx)
-    y_start = row_start(S, row, 1, ivy)
-    x0 = wp.max(x0, x_start)
-    y0 = wp.max(y0, y_start)
-    x1 = wp.min(x1, x_start + n[0] - 1)
-    y1 = wp.min(y1, y_start + n[1] - 1)
+    x0 = wp.max(x0, S.x_start[row, ivx])
+    y0 = wp.max(y0, S.y_start[row, ivy])
+    x1 = wp.min(x1, S.x_start[row, ivx] + n[0] - 1)
+    y1 = wp.min(y1, S.y_start[row, ivy] + n[1] - 1)
     if x0 > x1 or y0 > y1:
         return
     v = ivx * L.n[3] + ivy
