@@ -1,8 +1,7 @@
 """The batched real-time path of the Markov baseline (`RealtimeMarkov`) gives the engine's answer
 and the float64 joint-chain reference's: random small grids, both mappings, constraints on and
 off, random gamma and priorities, batches of vehicles with their own states, starts and plans,
-repeated calls, both collision modes, velocity cells that cannot move, per-vehicle boxes; on the
-CPU in both its forms (the compact steps and the region launches)."""
+repeated calls, both collision modes, velocity cells that cannot move, per-vehicle boxes."""
 import numpy as np
 import pytest
 import random_cases
@@ -63,17 +62,8 @@ def engine_of(problem, device):
     return Engine(problem.grid, problem.inputs, problem.constraints, problem.dt, problem.mapping, device)
 
 
-@pytest.fixture(params=[True, False], ids=["compact", "regions"])
-def compact(request, device):
-    """RealtimeMarkov's `compact` argument: the CPU's one thread per vehicle, or the region
-    launches (CUDA's form, also run on the CPU)."""
-    if request.param and device != "cpu":
-        pytest.skip("the compact steps run on the CPU only")
-    return request.param
-
-
 @pytest.mark.parametrize("case", range(8))
-def test_batch_matches_reference_and_engine(device, case, compact):
+def test_batch_matches_reference_and_engine(device, case):
     """Three vehicles of one call, each in both collision modes, against the float64 chain and the
     engine's Markov model; the marginals too."""
     rng = np.random.default_rng(12000 + case)
@@ -84,8 +74,7 @@ def test_batch_matches_reference_and_engine(device, case, compact):
     engine = engine_of(problem, device)
     K = problem.model.steps
     for collision in MODES:
-        realtime = RealtimeMarkov(engine, K, batch=3, gamma=model.gamma, priority=model.priority, collision=collision,
-                                  compact=compact)
+        realtime = RealtimeMarkov(engine, K, batch=3, gamma=model.gamma, priority=model.priority, collision=collision)
         got = realtime.assess([v[1] for v in vehicles], [v[0] for v in vehicles], [v[2] for v in vehicles])
         frs = realtime.marginals()
         assert got.shape == (3, K) and frs.shape == (3, K + 1) + problem.grid.shape[:2]
@@ -104,13 +93,13 @@ def test_batch_matches_reference_and_engine(device, case, compact):
 
 
 @pytest.mark.parametrize("collision", MODES)
-def test_repeated_calls_with_new_inputs(device, collision, compact):
+def test_repeated_calls_with_new_inputs(device, collision):
     """One object over calls with new starts, states and plans: a state repeats (its staged regions
     reused), moves, comes back; fewer vehicles than the batch; regions that outgrow the launch
     sizes of the first call (the store and the graph are resized)."""
     grid = Grid(Axis(-2, 40, 2, "x"), Axis(-3, 3, 1, "y"), Axis(20, 30, 0.4, "vx"), Axis(-1.3, 1.3, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
-    realtime = RealtimeMarkov(engine, 3, batch=3, collision=collision, compact=compact)
+    realtime = RealtimeMarkov(engine, 3, batch=3, collision=collision)
     rng = np.random.default_rng(21)
     slow = [0.0, 0.0, 20.4, 0.1]  # near the bottom of the vx axis: a region smaller than a mid-speed one
     sizes = []
@@ -132,7 +121,7 @@ def test_repeated_calls_with_new_inputs(device, collision, compact):
     assert max(sizes) > 2 * sizes[0]  # the later calls outgrew the first one's launch sizes
 
 
-def test_cells_that_cannot_move(device, compact):
+def test_cells_that_cannot_move(device):
     """Priorities that leave only accelerating inputs: at the top of the vx axis nothing admissible
     has priority, so the mass that gets there stays (and, in the first-hit mode, may be absorbed
     there). The regions allow for it from the start."""
@@ -144,7 +133,7 @@ def test_cells_that_cannot_move(device, compact):
     plans = [np.array([[12.0, 0.0], [4.0, 0.0], [4.0, 0.0], [12.0, 0.0]]),  # on the stuck mass at steps 2, 3
              np.array([[20.0, 0.0], [20.0, 0.0], [7.0, 0.0], [7.0, 0.0]])]
     for collision in MODES:
-        realtime = RealtimeMarkov(engine, 4, batch=2, priority=priority, collision=collision, compact=compact)
+        realtime = RealtimeMarkov(engine, 4, batch=2, priority=priority, collision=collision)
         got = realtime.assess([[1.0, 0.0], [0.0, 0.0]], states, plans)
         frs = realtime.marginals()
         for b in range(2):
@@ -155,7 +144,7 @@ def test_cells_that_cannot_move(device, compact):
             np.testing.assert_allclose(frs[b], result.position, atol=ATOL)
 
 
-def test_boxes_per_vehicle(device, compact):
+def test_boxes_per_vehicle(device):
     """A car and a truck in one call: each scored with its own box."""
     grid = Grid(Axis(-2, 40, 2, "x"), Axis(-3, 3, 1, "y"), Axis(20, 30, 0.4, "vx"), Axis(-1.3, 1.3, 0.2, "vy"))
     engine = Engine(grid, Inputs.paper(), Constraints(), 0.4, "split", device)
@@ -163,7 +152,7 @@ def test_boxes_per_vehicle(device, compact):
     plans = [np.array([[14.0, 2.5], [24.0, 2.5], [33.0, 2.0]])] * 2
     boxes = [Vehicle(4.5, 1.9), Vehicle(15.0, 2.5)]
     for collision in MODES:
-        realtime = RealtimeMarkov(engine, 3, batch=2, collision=collision, compact=compact)
+        realtime = RealtimeMarkov(engine, 3, batch=2, collision=collision)
         got = realtime.assess([[0.0, 0.0]] * 2, states, plans, vehicles=boxes)
         for b in range(2):
             result = propagate(MarkovModel(accel=(0.0, 0.0)), Initial(state=states[b]), plans[b], steps=3,

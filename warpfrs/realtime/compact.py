@@ -1,8 +1,8 @@
-"""The CPU's real-time steps (`kernels/compact.py`, `kernels/markov_compact.py`): each vehicle's K
-moves in one thread, over the cells with mass, the vehicles of a call spread over the CPU's cores.
+"""The CPU's real-time steps (`kernels/compact.py`): each vehicle's K moves in one thread, over the
+cells with mass, the vehicles of a call spread over the CPU's cores.
 
 Warp runs a CPU launch's threads one after another, but a launch releases the interpreter lock,
-so launches from several Python threads run at once: `PerVehicle` splits a call's vehicles into
+so launches from several Python threads run at once: `CompactSteps` splits a call's vehicles into
 one contiguous group per core and launches each group from its own thread (the calling thread
 takes the first). Each vehicle has its own rows of every buffer, so the groups share nothing
 they write.
@@ -32,63 +32,50 @@ def _workers(threads: int):
     return _POOL[threads]
 
 
-class PerVehicle:
-    """What the CPU's one-thread-per-vehicle launches share: each vehicle's bounds of the cells it
-    wrote per step and velocity cell (`kernels.compact`), and the split of a call's vehicles into
-    one contiguous group per thread (threads: default the CPU's cores, at most one per vehicle)."""
+class CompactSteps:
+    """The K moves of up to `batch` vehicles per call on the CPU, with per-vehicle scratch.
 
-    def __init__(self, engine, steps: int, batch: int, threads: int = None):
-        wp, g = engine.wp, engine.grid
-        self.engine, self.steps, self.batch = engine, steps, batch
-        self.threads = max(1, min(threads or os.cpu_count() or 1, batch))
-        empty = np.array(compact.EMPTY, dtype=np.int32)
-        self.rows = wp.array(np.tile(empty, (batch, steps + 1, g.vx.n * g.vy.n, 1)), dtype=wp.vec4i, device="cpu")
-        self.span = wp.array(np.tile(empty, (batch, steps + 1, 1)), dtype=wp.vec4i, device="cpu")
-
-    def run(self, launch, count: int, summary, floor: float) -> None:
-        """launch(first, n, floor) for vehicles 0..count - 1, one group per thread (the calling
-        thread takes the first); then launch(b, 1, 0) for each vehicle b whose moves left more
-        than BUDGET behind (summary[b, -K:]: the mass left behind per move)."""
-        bounds = np.linspace(0, count, min(self.threads, count) + 1).astype(int)
-        groups = [(int(lo), int(hi - lo)) for lo, hi in zip(bounds[:-1], bounds[1:])]
-        pending = [_workers(self.threads - 1).submit(launch, first, n, floor)
-                   for first, n in groups[1:]] if len(groups) > 1 else []
-        launch(*groups[0], floor)
-        for job in pending:
-            job.result()
-        if floor > 0:
-            left = summary.numpy()[:count, -self.steps:].sum(axis=1)
-            for b in np.flatnonzero(left > BUDGET):
-                launch(int(b), 1, 0.0)
-
-
-class CompactSteps(PerVehicle):
-    """The K moves of the predicted model for up to `batch` vehicles per call on the CPU, with
-    per-vehicle scratch; floor: the smallest transfer made (0: every one)."""
+    threads: how many launches run at once (default: the CPU's cores, at most one per vehicle);
+    floor: the smallest transfer made (0: every one)."""
 
     def __init__(self, engine, steps: int, batch: int, threads: int = None, floor: float = FLOOR):
-        super().__init__(engine, steps, batch, threads)
         wp, g = engine.wp, engine.grid
-        self.floor = float(floor)
-        plane = g.x.n * g.y.n
+        self.engine, self.steps, self.batch, self.floor = engine, steps, batch, float(floor)
+        self.threads = max(1, min(threads or os.cpu_count() or 1, batch))
+        nvel, plane = g.vx.n * g.vy.n, g.x.n * g.y.n
+        empty = np.array(compact.EMPTY, dtype=np.int32)
+        self._rows = wp.array(np.tile(empty, (batch, steps + 1, nvel, 1)), dtype=wp.vec4i, device="cpu")
+        self._span = wp.array(np.tile(empty, (batch, steps + 1, 1)), dtype=wp.vec4i, device="cpu")
         self._at = wp.zeros((batch, plane), dtype=wp.vec2i, device="cpu")  # a velocity cell's cells, heaviest first
         self._mass = wp.zeros((batch, plane), dtype=wp.float32, device="cpu")
         wp.load_module(compact, device="cpu")  # (compiled here, not by two threads at once)
 
     def launch(self, p, q, cells, cell_mass, ego, absorb, summary, count: int) -> None:
         """Move vehicles 0..count - 1 (see `compact.propagate` for the arguments; p flattened,
-        cells and cell_mass INITIAL_CELLS a vehicle; `PerVehicle.run`)."""
+        cells and cell_mass INITIAL_CELLS a vehicle), then redo completely those whose moves
+        left more than BUDGET behind."""
+        args = (p, q, cells, cell_mass, ego, absorb, summary)
+        bounds = np.linspace(0, count, min(self.threads, count) + 1).astype(int)
+        groups = [(int(lo), int(hi - lo)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        pending = [_workers(self.threads - 1).submit(self._launch, args, first, n, self.floor)
+                   for first, n in groups[1:]] if len(groups) > 1 else []
+        self._launch(args, *groups[0], self.floor)
+        for job in pending:
+            job.result()
+        if self.floor > 0:
+            left = summary.numpy()[:count, 2 * self.steps:].sum(axis=1)
+            for b in np.flatnonzero(left > BUDGET):
+                self._launch(args, int(b), 1, 0.0)
+
+    def _launch(self, args, first: int, n: int, floor: float) -> None:
+        p, q, cells, cell_mass, ego, absorb, summary = args
         e = self.engine
-
-        def launch(first: int, n: int, floor: float) -> None:
-            e.wp.launch(compact.propagate, dim=n, device="cpu", inputs=[
-                e.lattice, first, self.steps, p, e.admissible_device(), q, cells, cell_mass,
-                cells.shape[0] // self.batch, ego, absorb, floor, self.rows, self.span, self._at, self._mass, summary])
-
-        self.run(launch, count, summary, self.floor)
+        e.wp.launch(compact.propagate, dim=n, device="cpu", inputs=[
+            e.lattice, first, self.steps, p, e.admissible_device(), q, cells, cell_mass, cells.shape[0] // self.batch,
+            ego, absorb, floor, self._rows, self._span, self._at, self._mass, summary])
 
     def marginals(self, p, marginal) -> None:
         """Add the last call's FRS summed over velocities to marginal (batch, K + 1, nx ny)."""
         e = self.engine
         e.wp.launch(compact.marginals, dim=(self.batch, self.steps + 1), device="cpu",
-                    inputs=[e.lattice, self.steps, p, self.rows, self.span, marginal])
+                    inputs=[e.lattice, self.steps, p, self._rows, self._span, marginal])

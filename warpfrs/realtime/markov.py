@@ -19,21 +19,15 @@ cells whose road pairs, (x, vx) and (y, vy), hold mass. On CUDA the whole call i
 Nothing is read back inside a call: the input marginal q, which the engine path reports, is not
 formed. Memory: 4 bytes per region cell and input over steps 0..K, plus the tables of each
 vehicle's road pairs (docs/engine.md gives the sizes on the paper grid).
-
-On the CPU (`compact`, the default there) the same store is filled by one thread per vehicle that
-walks only the cells with mass, mixes and scatters them (`kernels/markov_compact.py`), the
-vehicles spread over the cores (`compact.PerVehicle`).
 """
 import numpy as np
 
 from warpfrs.collision import Vehicle
 from warpfrs.engine import INDEX_LIMIT, Engine, check_memory
-from warpfrs.errors import BatchTooLarge, InputError
-from warpfrs.kernels import markov_compact
+from warpfrs.errors import BatchTooLarge
 from warpfrs.kernels import markov_region as kernels
 from warpfrs.models.markov import MarkovModel, initial_inputs, mixing_tables
 from warpfrs.realtime.base import INITIAL_CELLS, Call, Realtime
-from warpfrs.realtime.compact import FLOOR, PerVehicle
 from warpfrs.realtime.regions import velocity_sources
 from warpfrs.values import integer, numbers
 
@@ -50,20 +44,13 @@ class RealtimeMarkov(Realtime):
         vehicle: the surrounding vehicles' default box; ego: the ego's (default 4 m x 2 m).
         collision: "product" (P_k the overlapping mass of each step) or "first_hit" (the
             overlapping mass absorbed after each move; P_k the first-hit mass).
-        compact: the CPU's one thread per vehicle over the cells with mass (the default there;
-            False: the region launches of CUDA); threads, floor: its launches at once and its
-            smallest transfer (`compact.PerVehicle`, `compact.FLOOR`).
     """
 
     INPUTS = "accels"
 
     def __init__(self, engine: Engine, steps: int, batch: int = 1, gamma: float = 0.2, priority: dict = None,
-                 vehicle: Vehicle = None, ego: Vehicle = None, collision: str = "product", compact: bool = None,
-                 threads: int = None, floor: float = FLOOR):
+                 vehicle: Vehicle = None, ego: Vehicle = None, collision: str = "product"):
         K, B = integer(steps, "steps"), integer(batch, "batch")
-        self.compact = engine.device == "cpu" if compact is None else bool(compact)
-        if self.compact and engine.device != "cpu":
-            raise InputError("compact: the one-thread-per-vehicle Markov path runs on the CPU only")
         self.model = MarkovModel(accel=(0.0, 0.0), gamma=gamma, priority=priority)  # (the start comes per call)
         wp, dev, g = engine.wp, engine.device, engine.grid
         pairs = [(g.x.n * g.vx.n, engine.inputs.ax.n), (g.y.n * g.vy.n, engine.inputs.ay.n)]
@@ -72,7 +59,7 @@ class RealtimeMarkov(Realtime):
                      BatchTooLarge)
         self._norm, self._chosen, self._aff, stuck = mixing_tables(engine, self.model.priorities(engine.inputs),
                                                                    self.model.gamma)
-        super().__init__(engine, K, B, collision, vehicle, ego, [stuck] * K, 2 * K if self.compact else K)
+        super().__init__(engine, K, B, collision, vehicle, ego, [stuck] * K, K)
         self._stuck_cells = int(stuck.any())
         self._velocities = velocity_sources(engine)
         self._mix = kernels.mix_region(*engine.inputs.shape)
@@ -85,11 +72,6 @@ class RealtimeMarkov(Realtime):
         self._calls = 0
         self._absorb = self._absorber(True)  # on in both modes: the product mode scores the same cells
         self._no_cells = (wp.empty(0, dtype=wp.int32, device=dev), wp.empty(0, dtype=wp.float32, device=dev))
-        if self.compact:  # (its summary: P_k, then the mass left behind by each move)
-            self._per_vehicle, self._floor = PerVehicle(engine, K, B, threads), float(floor)
-            self._compact_kernel = markov_compact.propagate(*engine.inputs.shape)
-            wp.load_module(self._compact_kernel.module, device="cpu")
-        self._staged_count = 0  # vehicles of the staged call
         self._store = None  # the chain: (n_u, slots) flat, each step's regions from its first slot on
 
     def __call__(self, accel, state, ego_positions) -> np.ndarray:
@@ -116,7 +98,6 @@ class RealtimeMarkov(Realtime):
         # whose slots this call writes, so they only cost reads.
         self._calls = self._calls % (INDEX_LIMIT - 1) + 1
         host["stamp"][0] = self._calls
-        self._staged_count = count
 
     def _stage_regions(self, regions) -> np.ndarray:
         """The regions of steps 0..K; returns the cells per step that the launches need."""
@@ -124,15 +105,10 @@ class RealtimeMarkov(Realtime):
         return self._in.host["offsets"][:, -1].astype(np.int64)
 
     def _finish(self, call: Call) -> np.ndarray:
-        return self._summary.host[:len(call.states), :self.steps].copy()
+        return self._summary.host[:len(call.states)].copy()
 
     def _launch_marginals(self, marginal) -> None:
         e, g = self.engine, self.engine.grid
-        if self.compact:
-            self._wp.launch(markov_compact.marginals, dim=(self.batch, self.steps + 1), device="cpu", inputs=[
-                e.lattice, self._store, self._planes, self._all_regions(), self._in.views["offsets"], self._step_starts,
-                self._per_vehicle.rows, self._per_vehicle.span, marginal])
-            return
         self._wp.launch(kernels.region_marginal, dim=(self.batch, self.steps + 1, g.vx.n * g.vy.n), device=e.device,
                         inputs=[e.lattice, self._store, self._planes, self._all_regions(), self._in.views["offsets"],
                                 self._step_starts, marginal])
@@ -177,9 +153,6 @@ class RealtimeMarkov(Realtime):
         e, wp, K, B = self.engine, self._wp, self.steps, self.batch
         dev, views, regions, starts = e.device, self._in.views, self._step_sources, self._slot_starts
         self._place(self._store, *self._no_cells)
-        if self.compact:
-            self._record_compact()
-            return
         X, Y = self._lines
         occupied_x, occupied_y = self._occupied
         for k in range(K + 1):
@@ -196,17 +169,4 @@ class RealtimeMarkov(Realtime):
                 wp.launch(self._mix, dim=int(self._capacity[k]), device=dev, inputs=[
                     e.lattice, self._store, self._planes, k, regions[k], starts[k], self._norm, self._chosen,
                     self._aff, occupied_x, occupied_y, views["stamp"]])
-        self._read_back()
-
-    def _record_compact(self) -> None:
-        """The call on the CPU: each vehicle's chain in one thread (`kernels/markov_compact.py`)."""
-        e, v, summary = self.engine, self._in.views, self._summary.device
-        args = [self._store, self._planes, self._all_regions(), v["offsets"], self._step_starts, v["start"], v["mass"],
-                self._norm, self._chosen, self._aff, self._absorb, int(self.collision == "first_hit")]
-
-        def launch(first: int, n: int, floor: float) -> None:
-            self._wp.launch(self._compact_kernel, dim=n, device="cpu", inputs=[
-                e.lattice, first, self.steps, *args, floor, self._per_vehicle.rows, self._per_vehicle.span, summary])
-
-        self._per_vehicle.run(launch, self._staged_count, summary, self._floor)
         self._read_back()
