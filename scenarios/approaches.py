@@ -111,6 +111,15 @@ class Approaches:
         self.seconds = dict.fromkeys(self.names, 0.0)
         self.calls = dict.fromkeys(self.names, 0)
 
+    def with_ego(self, ego: Vehicle) -> "Approaches":
+        """These approaches against the ego's box `ego` from the next call on: the real-time
+        objects read it per call, so a run over many egos keeps one set of buffers."""
+        self.ego = ego
+        for realtime in (self.realtime, self.markov):
+            if realtime is not None:
+                realtime.ego = ego
+        return self
+
     def assess(self, prediction, index, states, accels, plans, vehicles, names=None, keep_frs=False) -> dict:
         """P_k of B vehicles against their plans, per approach.
 

@@ -106,14 +106,25 @@ def time_chunks(time: np.ndarray, count: int, size: int):
             first = last
 
 
+def modes(confidence=None) -> int:
+    """Mixture components per step of the predicted approach: 3 maneuvers, S x 3 with ``confidence``."""
+    return 3 * (confidence.size if confidence else 1)
+
+
+def make_runner(engine, names: tuple, collision: str, confidence=None) -> Approaches:
+    """The ``Approaches`` an assessment runs on (its ego's box set per ego by ``assess``)."""
+    return Approaches(engine, names, collision, batch=BATCH, steps=STEPS, modes=modes(confidence))
+
+
 def assess(selection: Selection, predictor, engine, names=("predicted", "markov"), collision: str = "product",
            keep_frs: bool = False, progress: bool = False, confidence=None, runner: Approaches = None) -> Assessment:
     """P_k and P_col of every neighbour-time of ``selection`` on ``engine`` for the approaches
     ``names``; ``keep_frs`` keeps the predicted approach's position marginals (when it runs);
     ``confidence`` (a ``predictor.confidence.Settings``) weights the predicted mixtures by each
     neighbour's belief, kept over the assessment times (``scenarios.beliefs.online``). ``runner``: the
-    ``Approaches`` of ``names`` on ``engine`` with ``collision``, K = ``STEPS``, the ego's box and the
-    modes ``confidence`` needs, kept by a caller that assesses one ego many times (default: built here)."""
+    ``Approaches`` of ``names`` on ``engine`` with ``collision``, K = ``STEPS`` and the modes
+    ``confidence`` needs (``make_runner``), kept by a caller that assesses many egos; it is set to
+    this ego's box (default: built here)."""
     from tqdm import tqdm
 
     scene, ego = selection.scene, selection.scene.tracks[selection.ego]
@@ -126,8 +137,8 @@ def assess(selection: Selection, predictor, engine, names=("predicted", "markov"
     boxes = [Vehicle(t.length, t.width) for t in tracks]
     ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
     plan = ego.position[selection.ego_index[rows[:, 0], None] + ahead] - origin[:, None]   # (N, K, 2)
-    runner = runner or Approaches(engine, names, collision, batch=BATCH, steps=STEPS,
-                                  ego=Vehicle(ego.length, ego.width), modes=3 * (confidence.size if confidence else 1))
+    box = Vehicle(ego.length, ego.width)
+    runner = (runner or make_runner(engine, names, collision, confidence)).with_ego(box)
     tracker = beliefs.tracker(confidence)
     keep = keep_frs and "predicted" in names
     p_step = {name: np.zeros((len(rows), STEPS)) for name in names}

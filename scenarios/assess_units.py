@@ -1,19 +1,22 @@
 """`warpfrs assess` as units of ``scenarios.execution``: each (recording, ego) is one, whose result is
 its JSON record (``scenarios.assess_record``)."""
 from scenarios import execution
-from scenarios.assess import Assessment, assess
+from scenarios.assess import Assessment, assess, make_runner
 from scenarios.assess_record import record
 from scenarios.neighbours import select
 
 
 def evaluate(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str,
              confidence=None, keep_frs: bool = False, progress: bool = False) -> Assessment:
-    """``assess`` of the ego ``ego`` (REC:ID) with this process's recordings of ``folders``, predictor
-    and engine of ``models`` (a ``scenarios.risk_loop.Models``), each built once per process."""
+    """``assess`` of the ego ``ego`` (REC:ID) with this process's recordings of ``folders``, predictor,
+    engine and real-time buffers of ``models`` (a ``scenarios.risk_loop.Models``), each built once
+    per process."""
     selection = select(execution.scenes(folders), ego, start, stop)
     predictor = models.load_predictor() if "predicted" in names else None
-    return assess(selection, predictor, models.engine(), names, collision, keep_frs=keep_frs, progress=progress,
-                  confidence=confidence)
+    engine = models.engine()
+    runner = execution.memo(make_runner, engine, tuple(names), collision, confidence)
+    return assess(selection, predictor, engine, names, collision, keep_frs=keep_frs, progress=progress,
+                  confidence=confidence, runner=runner)
 
 
 def unit(models, folders: tuple, ego: str, start: float, stop: float, names: tuple, collision: str,

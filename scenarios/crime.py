@@ -45,7 +45,6 @@ except ImportError:
 
 NAME = "collision probability via stochastic reachable sets"  # CriMe's TypeProbability.P_SRS
 APPROACH = "predicted"
-BATCH = 8   # vehicles per real-time call: the neighbours in reach of one ego at one time
 
 
 class Configuration:
@@ -184,7 +183,7 @@ class P_SRS(CriMeBase or Standalone):
         selection = Selection(scene, k, scene.tracks[k].frame[[i]] / self.rate, np.array([i]),
                               np.array([(0, j, m) for j, m in rows], dtype=np.int64).reshape(-1, 3))
         self.assessment = assess(selection, self._predictor(), self._engine(), (APPROACH,), self.collision,
-                                 keep_frs=True, runner=self._runner(scene.tracks[k]))
+                                 keep_frs=True, runner=self._runner())
         if vehicle_id is not None and self.assessment.skipped:
             raise InputError(f"vehicle {vehicle_id}: its speed at time step {time_step} is off the grid's velocity "
                              f"axes")
@@ -271,15 +270,13 @@ class P_SRS(CriMeBase or Standalone):
             self.predictor = Predictor.load()
         return self.predictor
 
-    def _runner(self, ego):
-        """The ``Approaches`` every ``compute`` runs on (its buffers kept between calls), for the box of
-        the ego's track ``ego``."""
+    def _runner(self):
+        """The ``Approaches`` every ``compute`` runs on (its buffers kept between calls; ``assess`` sets
+        each ego's box)."""
         if self.approaches is None:
-            from scenarios.approaches import Approaches
-            from warpfrs.collision import Vehicle
+            from scenarios.assess import make_runner
 
-            self.approaches = Approaches(self._engine(), (APPROACH,), self.collision, batch=BATCH, steps=STEPS,
-                                         ego=Vehicle(ego.length, ego.width))
+            self.approaches = make_runner(self._engine(), (APPROACH,), self.collision)
         return self.approaches
 
     def _engine(self):

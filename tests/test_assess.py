@@ -1,5 +1,6 @@
 """`warpfrs assess`: the risk loop on recordings, against the scripted loop on the same event; the
 neighbour rule, the overlap flags, the outputs and the one-line errors; `--write-recording`."""
+import copy
 import json
 
 import numpy as np
@@ -195,6 +196,24 @@ def test_neighbours_are_within_reach_with_history(engine, tmp_path):
     assert record["summary"]["neighbours"] == 3 and record["summary"]["skipped_off_grid"] == 11
     late = neighbours.select(load_scenes([str(tmp_path)]), "1", start=3.0, stop=3.5)
     np.testing.assert_allclose(late.times, [3.0, 3.2, 3.4])
+
+
+def test_a_kept_runner_takes_each_egos_box(cutin, engine):
+    """One runner kept over egos of different sizes (as each worker keeps one) gives each ego's fresh
+    result: a 20 m x 6 m ego, then the cut-in's own."""
+    fresh = cutin[3]
+    big = copy.deepcopy(fresh.selection)
+    ego = big.scene.tracks[big.ego]
+    ego.length, ego.width = 20.0, 6.0
+    names = ("predicted", "markov")
+    runner = assess.make_runner(engine, names, "product")
+    first = assess.assess(big, RecordingPredictor(), engine, names, runner=runner)
+    alone = assess.assess(big, RecordingPredictor(), engine, names)
+    again = assess.assess(fresh.selection, RecordingPredictor(), engine, names, runner=runner)
+    for name in names:
+        np.testing.assert_array_equal(first.p_step[name], alone.p_step[name])
+        np.testing.assert_array_equal(again.p_step[name], fresh.p_step[name])
+        assert (first.p_col[name] > fresh.p_col[name] + 0.01).any()   # the boxes matter
 
 
 def test_time_chunks_hold_whole_times():
