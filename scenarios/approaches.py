@@ -27,6 +27,12 @@ MARKOV_STARTS = {"markov": "zero", "markov_measured": "measured"}  # approach ->
 BATCH = 64  # vehicles (or ghosts) per real-time call
 
 
+def modes(confidence=None) -> int:
+    """Mixture components per step of the predicted approach: the 3 maneuvers, S x 3 with the
+    `predictor.confidence.Settings` ``confidence`` (S scales)."""
+    return 3 * (confidence.size if confidence else 1)
+
+
 def parse_approaches(text: str, allowed=APPROACHES) -> tuple:
     """`"predicted,markov"` -> ("predicted", "markov"); InputError for an empty list or a name not in `allowed`."""
     names = tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))

@@ -21,7 +21,7 @@ import numpy as np
 from predictor.constants import FUTURE_EVERY
 from predictor.data.samples import Scene, features_at, frames_per_step
 from scenarios import beliefs
-from scenarios.approaches import BATCH, Approaches
+from scenarios.approaches import BATCH, Approaches, modes
 from scenarios.grids import on_grid
 from scenarios.neighbours import Selection
 from scenarios.risk_loop import STEPS
@@ -104,11 +104,6 @@ def time_chunks(time: np.ndarray, count: int, size: int):
         if last == count or first_row[last + 1] - first_row[first] > size:
             yield slice(first_row[first], first_row[last]), last - first
             first = last
-
-
-def modes(confidence=None) -> int:
-    """Mixture components per step of the predicted approach: 3 maneuvers, S x 3 with ``confidence``."""
-    return 3 * (confidence.size if confidence else 1)
 
 
 def make_runner(engine, names: tuple, collision: str, confidence=None) -> Approaches:

@@ -34,7 +34,7 @@ import numpy as np
 from predictor.constants import DT, FUTURE_EVERY, HORIZON, KEEP, MANEUVERS
 from predictor.data.samples import candidates, frames_per_step, sample_arrays
 from scenarios import beliefs, execution, scores
-from scenarios.approaches import BATCH, Approaches
+from scenarios.approaches import BATCH, Approaches, modes
 from scenarios.grids import on_grid
 from warpfrs.collision import Vehicle, combine, half_extents
 from warpfrs.errors import InputError
@@ -118,7 +118,7 @@ def make_runner(engine, approaches: tuple, collision: str, confidence=None) -> A
     ghosts' FRS (first hit: an FRS per ghost), mixtures of S x 3 components with `confidence` (a
     `predictor.confidence.Settings`)."""
     return Approaches(engine, approaches, collision, batch=BATCH if collision == "first_hit" else CHUNK, ego=GHOST,
-                      modes=3 * (confidence.size if confidence else 1))
+                      modes=modes(confidence))
 
 
 def predict(scenes, predictor, rows: np.ndarray, confidence=None):

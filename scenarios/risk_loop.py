@@ -21,7 +21,7 @@ from predictor.constants import DT, HISTORY, HORIZON, STEP
 from predictor.data.features import build_features
 from scenarios import execution
 from scenarios.alarm import THRESHOLD, alarms, first_alarm  # noqa: F401  (THRESHOLD: read here by rerun_log)
-from scenarios.approaches import Approaches
+from scenarios.approaches import Approaches, modes
 from warpfrs import Constraints, Engine, Grid, Inputs
 from warpfrs.collision import Vehicle, combine
 from warpfrs.errors import InputError
@@ -149,7 +149,7 @@ class RiskLoop:
         self.keep_frs, self.stop_above, self.progress = keep_frs, stop_above, progress
         self.confidence = confidence
         self.approaches = Approaches(engine, self.names, collision, batch=1, steps=STEPS,
-                                     modes=3 * (confidence.size if confidence else 1))
+                                     modes=modes(confidence))
 
     def predict(self, event, times):
         """The predictions of the other car at ``times``; with confidence, belief-weighted (and the beliefs)."""

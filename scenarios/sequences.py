@@ -37,7 +37,7 @@ from predictor.constants import DT, HISTORY, HORIZON, STEP
 from predictor.data.samples import frames_per_step, sample_arrays
 from predictor.lane_changes import lane_changes
 from scenarios import beliefs, execution, sweep
-from scenarios.approaches import APPROACHES, Approaches
+from scenarios.approaches import APPROACHES, Approaches, modes
 from scenarios.calibration import CHUNK, DV, GHOST
 from scenarios.grids import on_grid
 from warpfrs.collision import Vehicle, combine, half_extents
@@ -195,7 +195,7 @@ def make_runners(engine, approaches: tuple, collision: str, confidence) -> dict:
     S x 3 components per step for `predicted_confidence` (its results under "predicted")."""
     plain = tuple(a for a in approaches if a != CONFIDENT)
     runner = Approaches(engine, plain, collision, batch=CHUNK, ego=GHOST) if plain else None
-    confident = (Approaches(engine, ("predicted",), collision, batch=CHUNK, ego=GHOST, modes=3 * confidence.size)
+    confident = (Approaches(engine, ("predicted",), collision, batch=CHUNK, ego=GHOST, modes=modes(confidence))
                  if CONFIDENT in approaches else None)
     return {name: confident if name == CONFIDENT else runner for name in approaches}
 
