@@ -105,11 +105,12 @@ def line(L: Lattice, src: Sources, dst: Sources, b: int, pos: int, r: int, moves
 def lines(L: Lattice, src: Sources, dst: Sources, vx_moves: wp.array3d(dtype=wp.vec4i),
           vx_shares: wp.array3d(dtype=wp.vec4), vy_moves: wp.array3d(dtype=wp.vec4i),
           vy_shares: wp.array3d(dtype=wp.vec4), occupied_x: wp.array2d(dtype=int), occupied_y: wp.array2d(dtype=int),
-          stamp: wp.array(dtype=int), A: Absorb, X: Lines, Y: Lines):
+          stamp: wp.array(dtype=int), A: Absorb, X: Lines, Y: Lines, first: int):
     """The `Lines` X ((x, vx) under ax rows) and Y ((y, vy) under ay rows) of a move from regions
     `src` (whose occupied pairs occupied_x, occupied_y carry stamp[0]) onto regions `dst`: one
-    thread per (vehicle, row of X, then of Y)."""
-    b, r = wp.tid()
+    thread per (vehicle first + i, row of X, then of Y)."""
+    i, r = wp.tid()
+    b = first + i
     if r < X.count.shape[1]:
         line(L, src, dst, b, 0, r, vx_moves, vx_shares, occupied_x, stamp[0], A.frame[b][0], X)
     else:
@@ -176,9 +177,9 @@ def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: i
          src_base: int, dst_base: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float), stuck_cells: int,
          start: wp.array(dtype=int), mass: wp.array2d(dtype=float), occupied_x: wp.array3d(dtype=int),
          occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int), A: Absorb, first_hit: int,
-         summary: wp.array2d(dtype=wp.float64)):
+         summary: wp.array2d(dtype=wp.float64), first: int):
     """Step k of the real-time path for B vehicles: one thread per cell of the step's regions
-    `dst` (threads past them, of a fixed capacity, do nothing). The chain is stored input major,
+    `dst` from cell `first` on (threads past them, of a fixed capacity, do nothing). The chain is stored input major,
     store[u * planes + slot], each step's regions from slot src_base (k - 1) / dst_base (k) on,
     vehicle b's from there plus the regions' offsets[b].
 
@@ -189,7 +190,7 @@ def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: i
     a cell that keeps mass marks its road pairs in occupied_x[k, b] ((x, vx)) and
     occupied_y[k, b] ((y, vy)) with this call's stamp[0], for `lines` and `mix_region`, which
     mixes the cells of steps 0..K - 1 in place (step K keeps the chain as moved)."""
-    t = wp.tid()
+    t = first + wp.tid()
     if not covered(dst, t):
         return
     b = batch_member(dst.offsets, t)
@@ -246,11 +247,12 @@ def mix_region(mix, module: str, n_ax: int, n_ay: int):
     @wp.kernel(module=module)
     def mix_region(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, region: Sources, base: int,
                    norm: wp.array2d(dtype=float), chosen: wp.array2d(dtype=float), aff: wp.array(dtype=float),
-                   occupied_x: wp.array3d(dtype=int), occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int)):
+                   occupied_x: wp.array3d(dtype=int), occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int),
+                   first: int):
         """The real-time path's mixing before move k, in place: one thread per cell of step k's
-        regions (stored from slot `base` on; threads past them do nothing), mixing the cells
-        whose road pairs both hold mass (`step` marked them with stamp[0])."""
-        t = wp.tid()
+        regions from cell `first` on (stored from slot `base` on; threads past them do nothing),
+        mixing the cells whose road pairs both hold mass (`step` marked them with stamp[0])."""
+        t = first + wp.tid()
         if not covered(region, t):
             return
         b = batch_member(region.offsets, t)

@@ -1,11 +1,5 @@
 """The CPU's real-time steps (`kernels/compact.py`): each vehicle's K moves in one thread, over the
-cells with mass, the vehicles of a call spread over the CPU's cores.
-
-Warp runs a CPU launch's threads one after another, but a launch releases the interpreter lock,
-so launches from several Python threads run at once: `CompactSteps` splits a call's vehicles into
-one contiguous group per core and launches each group from its own thread (the calling thread
-takes the first). Each vehicle has its own rows of every buffer, so the groups share nothing
-they write.
+cells with mass, the vehicles of a call spread over the CPU's cores (`cores`).
 
 Transfers of less than `FLOOR` are not made; the kernel returns the mass so left behind per
 move, which bounds how much any later step's P_k (and any cell) can differ from the complete
@@ -13,23 +7,13 @@ step. A vehicle whose bound exceeds `BUDGET` is moved again with nothing left be
 call's P_k never differ from the complete steps' by more than `BUDGET`: a tenth of the float32
 rounding that the engine's own sums carry (~1e-7).
 """
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
 from warpfrs.kernels import compact
+from warpfrs.realtime import cores
 
 FLOOR = 1e-14  # the smallest transfer made (probability mass)
 BUDGET = 1e-8  # the most mass a vehicle's moves may leave behind; beyond it they are redone completely
-
-_POOL = {}  # the process' worker threads, made on first use: one fewer than the cores
-
-
-def _workers(threads: int):
-    if threads not in _POOL:
-        _POOL[threads] = ThreadPoolExecutor(threads, thread_name_prefix="warpfrs-cpu")
-    return _POOL[threads]
 
 
 class CompactSteps:
@@ -41,7 +25,7 @@ class CompactSteps:
     def __init__(self, engine, steps: int, batch: int, threads: int = None, floor: float = FLOOR):
         wp, g = engine.wp, engine.grid
         self.engine, self.steps, self.batch, self.floor = engine, steps, batch, float(floor)
-        self.threads = max(1, min(threads or os.cpu_count() or 1, batch))
+        self.threads = cores.threads(batch, threads)
         nvel, plane = g.vx.n * g.vy.n, g.x.n * g.y.n
         empty = np.array(compact.EMPTY, dtype=np.int32)
         self._rows = wp.array(np.tile(empty, (batch, steps + 1, nvel, 1)), dtype=wp.vec4i, device="cpu")
@@ -56,12 +40,7 @@ class CompactSteps:
         left more than BUDGET behind."""
         args = (p, q, cells, cell_mass, ego, absorb, summary)
         bounds = np.linspace(0, count, min(self.threads, count) + 1).astype(int)
-        groups = [(int(lo), int(hi - lo)) for lo, hi in zip(bounds[:-1], bounds[1:])]
-        pending = [_workers(self.threads - 1).submit(self._launch, args, first, n, self.floor)
-                   for first, n in groups[1:]] if len(groups) > 1 else []
-        self._launch(args, *groups[0], self.floor)
-        for job in pending:
-            job.result()
+        cores.run(self._launch, [(args, int(lo), int(hi - lo), self.floor) for lo, hi in zip(bounds[:-1], bounds[1:])])
         if self.floor > 0:
             left = summary.numpy()[:count, 2 * self.steps:].sum(axis=1)
             for b in np.flatnonzero(left > BUDGET):

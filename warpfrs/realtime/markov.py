@@ -27,6 +27,7 @@ from warpfrs.engine import INDEX_LIMIT, Engine, check_memory
 from warpfrs.errors import BatchTooLarge
 from warpfrs.kernels import markov_region as kernels
 from warpfrs.models.markov import MarkovModel, initial_inputs, mixing_tables
+from warpfrs.realtime import cores
 from warpfrs.realtime.base import INITIAL_CELLS, Call, Realtime
 from warpfrs.realtime.regions import velocity_sources
 from warpfrs.values import integer, numbers
@@ -150,23 +151,34 @@ class RealtimeMarkov(Realtime):
         return out
 
     def _record(self) -> None:
-        e, wp, K, B = self.engine, self._wp, self.steps, self.batch
-        dev, views, regions, starts = e.device, self._in.views, self._step_sources, self._slot_starts
         self._place(self._store, *self._no_cells)
+        if self._graphed:  # the graph's launches have fixed capacities and start at cell 0
+            self._moves(0, self.batch)
+        else:  # the vehicles in groups of about equal cells at step K, one per core (`cores`)
+            cores.run(self._moves, cores.groups(self._in.host["offsets"][self.steps], cores.threads(self.batch)))
+        self._read_back()
+
+    def _moves(self, first: int, count: int) -> None:
+        """Steps 0..K of vehicles first..first + count - 1: on CUDA over the launches' capacities, on
+        the CPU over the group's cells."""
+        e, wp, K = self.engine, self._wp, self.steps
+        dev, views, regions, starts = e.device, self._in.views, self._step_sources, self._slot_starts
         X, Y = self._lines
         occupied_x, occupied_y = self._occupied
+        offsets = self._in.host["offsets"]
         for k in range(K + 1):
             src = regions[max(k - 1, 0)]  # (step 0 has none)
+            cell, cells = ((0, int(self._capacity[k])) if self._graphed else
+                           (int(offsets[k, first]), int(offsets[k, first + count] - offsets[k, first])))
             if k > 0:
-                wp.launch(kernels.lines, dim=(B, X.count.shape[1] + Y.count.shape[1]), device=dev, inputs=[
+                wp.launch(kernels.lines, dim=(count, X.count.shape[1] + Y.count.shape[1]), device=dev, inputs=[
                     e.lattice, src, regions[k], *self._velocities, occupied_x[k - 1], occupied_y[k - 1],
-                    views["stamp"], self._absorb, X, Y])
-            wp.launch(kernels.step, dim=int(self._capacity[k]), device=dev, inputs=[
+                    views["stamp"], self._absorb, X, Y, first])
+            wp.launch(kernels.step, dim=cells, device=dev, inputs=[
                 e.lattice, self._store, self._planes, k, K, src, regions[k], starts[max(k - 1, 0)], starts[k], X, Y,
                 self._norm, self._stuck_cells, views["start"], views["mass"], occupied_x, occupied_y, views["stamp"],
-                self._absorb, int(self.collision == "first_hit"), self._summary.device])
+                self._absorb, int(self.collision == "first_hit"), self._summary.device, cell])
             if k < K:
-                wp.launch(self._mix, dim=int(self._capacity[k]), device=dev, inputs=[
+                wp.launch(self._mix, dim=cells, device=dev, inputs=[
                     e.lattice, self._store, self._planes, k, regions[k], starts[k], self._norm, self._chosen,
-                    self._aff, occupied_x, occupied_y, views["stamp"]])
-        self._read_back()
+                    self._aff, occupied_x, occupied_y, views["stamp"], cell])
