@@ -1,7 +1,7 @@
 """Warp kernels of the Markov baseline's real-time path (`realtime/markov.py`).
 
-The chain is stored only over each vehicle's sheared region of each step, input major, and moved
-by a gather: `lines` tabulates where the cells of each road pair, (x, vx) and (y, vy), get their
+The chain is stored only over each vehicle's sheared region of each step (input major on CUDA,
+cell major on the CPU: `at`), and moved by a gather: `lines` tabulates where the cells of each road pair, (x, vx) and (y, vy), get their
 mass from under each input row (at most 2 x 2 sources, among the pairs that hold mass), `step` has
 one thread per target cell that sums its sources for every input and scores or absorbs the cell
 against the ego, and `mix_region` mixes the cells that hold mass before the next move (the mix of
@@ -24,6 +24,14 @@ from warpfrs.kernels.lattice import (
 from warpfrs.kernels.markov_mix import per_shape
 
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def at(u: int, slot: int, layout: wp.vec2i) -> int:
+    """Where input u of region slot `slot` lies in the store: u * layout[0] + slot * layout[1]
+    (input major, (slots, 1), on CUDA, so that neighbouring threads read neighbouring floats; slot
+    major, (1, inputs), on the CPU, so that a thread's inputs share cache lines)."""
+    return u * layout[0] + slot * layout[1]
 
 
 @wp.func
@@ -128,10 +136,10 @@ def load_line(lines: Lines, b: int, r: int, stuck_cells: int):
 
 
 @wp.func
-def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, keep: bool, src: Sources, b: int,
+def gather(L: Lattice, store: wp.array(dtype=float), layout: wp.vec2i, cell: int, keep: bool, src: Sources, b: int,
            base: int, ix: int, iy: int, ivx: int, ivy: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float),
            stuck_cells: int) -> float:
-    """Write store[u * planes + cell], for every input u, with the mass that the move brings to
+    """Write store[at(u, cell, layout)], for every input u, with the mass that the move brings to
     cell (ix, iy, ivx, ivy) under u from vehicle b's previous region `src` (whose slots start at
     `base`), or 0 where not `keep`; returns the cell's total. The sources come from the move's
     `Lines` X and Y. Sources in velocity cells that cannot move (N = 0; stuck_cells: whether the
@@ -151,37 +159,37 @@ def gather(L: Lattice, store: wp.array(dtype=float), planes: int, cell: int, kee
         reached = reached or X.count[b, a * x_pairs + x_pair] > 0
     if not reached:  # (most cells outside the support)
         for u in range(n_ax * n_ay):
-            store[u * planes + cell] = 0.0
+            store[at(u, cell, layout)] = 0.0
         return 0.0
     total = float(0.0)
     for a in range(n_ax):
         count_x, part_x, weight_x, vel_x = load_line(X, b, a * x_pairs + x_pair, stuck_cells)
         for ib in range(n_ay):
-            plane = (a * n_ay + ib) * planes
+            u = a * n_ay + ib
             value = float(0.0)
             if count_x > 0:
                 count_y, part_y, weight_y, vel_y = load_line(Y, b, ib * y_pairs + y_pair, stuck_cells)
                 for i in range(count_x):
                     for j in range(count_y):
                         if stuck_cells == 0 or norm[0, vel_x[i] * L.n[3] + vel_y[j]] > 0.0:
-                            value += weight_x[i] * weight_y[j] * store[plane + base + part_x[i] + part_y[j]]
+                            value += weight_x[i] * weight_y[j] * store[at(u, base + part_x[i] + part_y[j], layout)]
             if own >= 0:
-                value += store[plane + own]
+                value += store[at(u, own, layout)]
             total += value
-            store[plane + cell] = wp.where(keep, value, 0.0)
+            store[at(u, cell, layout)] = wp.where(keep, value, 0.0)
     return total
 
 
 @wp.kernel
-def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: int, src: Sources, dst: Sources,
+def step(L: Lattice, store: wp.array(dtype=float), layout: wp.vec2i, k: int, steps: int, src: Sources, dst: Sources,
          src_base: int, dst_base: int, X: Lines, Y: Lines, norm: wp.array2d(dtype=float), stuck_cells: int,
          start: wp.array(dtype=int), mass: wp.array2d(dtype=float), occupied_x: wp.array3d(dtype=int),
          occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int), A: Absorb, first_hit: int,
          summary: wp.array2d(dtype=wp.float64), first: int):
     """Step k of the real-time path for B vehicles: one thread per cell of the step's regions
-    `dst` from cell `first` on (threads past them, of a fixed capacity, do nothing). The chain is stored input major,
-    store[u * planes + slot], each step's regions from slot src_base (k - 1) / dst_base (k) on,
-    vehicle b's from there plus the regions' offsets[b].
+    `dst` from cell `first` on (threads past them, of a fixed capacity, do nothing). The chain is
+    stored as store[at(u, slot, layout)], each step's regions from slot src_base (k - 1) / dst_base
+    (k) on, vehicle b's from there plus the regions' offsets[b].
 
     k = 0 places the initial mass (mass[b, c]: the c-th cell of b's region) on input start[b];
     k >= 1 gathers the move from step k - 1 (`gather`, from that move's `Lines` X and Y). A
@@ -203,9 +211,9 @@ def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: i
     if k == 0:
         total = mass[b, c]
         for u in range(L.n_a[0] * L.n_a[1]):
-            store[u * planes + cell] = wp.where(u == start[b], total, 0.0)
+            store[at(u, cell, layout)] = wp.where(u == start[b], total, 0.0)
     else:
-        total = gather(L, store, planes, cell, keep, src, b, src_base + src.offsets[b], ix, iy, ivx, ivy, X, Y,
+        total = gather(L, store, layout, cell, keep, src, b, src_base + src.offsets[b], ix, iy, ivx, ivy, X, Y,
                        norm, stuck_cells)
     if hit and total > 0.0:
         wp.atomic_add(summary, b, k - 1, wp.float64(total))
@@ -215,7 +223,7 @@ def step(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, steps: i
 
 
 @wp.kernel
-def region_marginal(L: Lattice, store: wp.array(dtype=float), planes: int, region: Sources,
+def region_marginal(L: Lattice, store: wp.array(dtype=float), layout: wp.vec2i, region: Sources,
                     offsets: wp.array2d(dtype=int), step_starts: wp.array(dtype=int),
                     marginal: wp.array3d(dtype=float)):
     """marginal[b, k, cell] += vehicle b's step-k mass in velocity cell v on each position cell of
@@ -234,7 +242,7 @@ def region_marginal(L: Lattice, store: wp.array(dtype=float), planes: int, regio
             slot = base + (rx * n[1] + ry) * n[2] * n[3]
             total = float(0.0)
             for u in range(L.n_a[0] * L.n_a[1]):
-                total += store[u * planes + slot]
+                total += store[at(u, slot, layout)]
             if total != 0.0:
                 wp.atomic_add(marginal, b, k, (x0 + rx) * L.n[1] + y0 + ry, total)
 
@@ -245,7 +253,7 @@ def mix_region(mix, module: str, n_ax: int, n_ay: int):
     launch of its own: fused into the gather, the mix slows that kernel down several times.)"""
 
     @wp.kernel(module=module)
-    def mix_region(L: Lattice, store: wp.array(dtype=float), planes: int, k: int, region: Sources, base: int,
+    def mix_region(L: Lattice, store: wp.array(dtype=float), layout: wp.vec2i, k: int, region: Sources, base: int,
                    norm: wp.array2d(dtype=float), chosen: wp.array2d(dtype=float), aff: wp.array(dtype=float),
                    occupied_x: wp.array3d(dtype=int), occupied_y: wp.array3d(dtype=int), stamp: wp.array(dtype=int),
                    first: int):
@@ -258,6 +266,6 @@ def mix_region(mix, module: str, n_ax: int, n_ay: int):
         b = batch_member(region.offsets, t)
         ix, iy, ivx, ivy = region_cell(region, b, t - region.offsets[b])
         if occupied_x[k, b, ix * L.n[2] + ivx] == stamp[0] and occupied_y[k, b, iy * L.n[3] + ivy] == stamp[0]:
-            mix(store, base + t, planes, ivx * L.n[3] + ivy, norm, chosen, aff)
+            mix(store, at(0, base + t, layout), layout[0], ivx * L.n[3] + ivy, norm, chosen, aff)
 
     return mix_region

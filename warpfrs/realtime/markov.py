@@ -3,7 +3,7 @@ safety loop or a large evaluation runs it: the batched counterpart of `RealtimeF
 
 The joint chain over (state, input) is kept only over each vehicle's sheared support region of
 each step (`support.sheared`: a velocity box with a position row per velocity cell), one float
-per region cell and input, input major. The regions depend on a vehicle's initial cells and on the
+per region cell and input (input major on CUDA, cell major on the CPU). The regions depend on a vehicle's initial cells and on the
 velocity cells that cannot move (no admissible input of positive priority), which gamma and the
 priorities fix, so they are exact, and they are cached per initial box (`regions.RegionPlans`).
 
@@ -15,7 +15,8 @@ tabulates where every road pair gets its mass from (`lines`, small) and gathers,
 of step k + 1's regions and every input, the mass it receives (`step`: a thread per target cell,
 no atomics, every slot written once, so nothing is cleared), scoring or absorbing the cell
 against the ego; the last launch writes P_k into pinned memory. The mix and the gather touch only
-cells whose road pairs, (x, vx) and (y, vy), hold mass. On CUDA the whole call is one CUDA graph.
+cells whose road pairs, (x, vx) and (y, vy), hold mass. On CUDA the whole call is one CUDA graph;
+on the CPU the vehicles run in groups, one per core (`cores`).
 Nothing is read back inside a call: the input marginal q, which the engine path reports, is not
 formed. Memory: 4 bytes per region cell and input over steps 0..K, plus the tables of each
 vehicle's road pairs (docs/engine.md gives the sizes on the paper grid).
@@ -111,7 +112,7 @@ class RealtimeMarkov(Realtime):
     def _launch_marginals(self, marginal) -> None:
         e, g = self.engine, self.engine.grid
         self._wp.launch(kernels.region_marginal, dim=(self.batch, self.steps + 1, g.vx.n * g.vy.n), device=e.device,
-                        inputs=[e.lattice, self._store, self._planes, self._all_regions(), self._in.views["offsets"],
+                        inputs=[e.lattice, self._store, self._layout, self._all_regions(), self._in.views["offsets"],
                                 self._step_starts, marginal])
 
     def _initial_slots(self, vehicle: np.ndarray, index: np.ndarray) -> np.ndarray:
@@ -136,7 +137,8 @@ class RealtimeMarkov(Realtime):
         check_memory({e.device: 4 * e.inputs.size * slots}, "batch",
                      f"the chain of {self.batch} vehicles' {slots:,} occupied cells", BatchTooLarge)
         starts = np.concatenate([[0], np.cumsum(capacity)[:-1]]).astype(np.int32)
-        self._planes, self._slot_starts = slots, [int(f) for f in starts]
+        self._slot_starts = [int(f) for f in starts]
+        self._layout = wp.vec2i(slots, 1) if self._graphed else wp.vec2i(1, e.inputs.size)  # (`kernels.at`)
         self._step_starts = wp.array(starts, dtype=wp.int32, device=e.device)
         self._store = None  # (the old one is freed before the new one is taken)
         self._store = wp.zeros(e.inputs.size * slots, dtype=wp.float32, device=e.device)
@@ -175,10 +177,10 @@ class RealtimeMarkov(Realtime):
                     e.lattice, src, regions[k], *self._velocities, occupied_x[k - 1], occupied_y[k - 1],
                     views["stamp"], self._absorb, X, Y, first])
             wp.launch(kernels.step, dim=cells, device=dev, inputs=[
-                e.lattice, self._store, self._planes, k, K, src, regions[k], starts[max(k - 1, 0)], starts[k], X, Y,
+                e.lattice, self._store, self._layout, k, K, src, regions[k], starts[max(k - 1, 0)], starts[k], X, Y,
                 self._norm, self._stuck_cells, views["start"], views["mass"], occupied_x, occupied_y, views["stamp"],
                 self._absorb, int(self.collision == "first_hit"), self._summary.device, cell])
             if k < K:
                 wp.launch(self._mix, dim=cells, device=dev, inputs=[
-                    e.lattice, self._store, self._planes, k, regions[k], starts[k], self._norm, self._chosen,
+                    e.lattice, self._store, self._layout, k, regions[k], starts[k], self._norm, self._chosen,
                     self._aff, occupied_x, occupied_y, views["stamp"], cell])
