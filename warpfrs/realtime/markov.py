@@ -156,8 +156,8 @@ class RealtimeMarkov(Realtime):
         self._place(self._store, *self._no_cells)
         if self._graphed:  # the graph's launches have fixed capacities and start at cell 0
             self._moves(0, self.batch)
-        else:  # the vehicles in groups of about equal cells at step K, one per core (`cores`)
-            cores.run(self._moves, cores.groups(self._in.host["offsets"][self.steps], cores.threads(self.batch)))
+        else:  # the vehicles in groups of about equal cells over the steps, one per core (`cores`)
+            cores.run(self._moves, cores.groups(self._in.host["offsets"].sum(axis=0), cores.threads(self.batch)))
         self._read_back()
 
     def _moves(self, first: int, count: int) -> None:
