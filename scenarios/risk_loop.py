@@ -9,7 +9,9 @@ state at t in its grid frame (anchored at its position at t, road-aligned: the i
 The Markov baseline (Althoff 2009) runs on the same engine, starting from the zero-acceleration
 input cell ("zero", his default) or from the cell of the measured acceleration ("measured").
 
-One engine call per approach and time; the predictor runs once for all times of an event. With
+The FRS of an event's times are independent of each other, so each approach assesses
+``TIMES_PER_CALL`` times per real-time call (their vehicles spread over the CPU's cores, or one
+launch each on CUDA); the predictor runs once for all times of an event. With
 confidence awareness (`predictor.confidence`) the other car's belief starts at the prior at the
 first assessment and is updated at each from its motion against the earlier predictions.
 """
@@ -29,6 +31,7 @@ from warpfrs.errors import InputError
 EVERY = 0.2        # s between assessment times
 STEPS = HORIZON    # FRS steps of DT (2-s horizon)
 HISTORY_OFFSETS = STEP * (np.arange(HISTORY) - (HISTORY - 1))   # (11,) s, -2.0 .. 0
+TIMES_PER_CALL = 8  # assessment times of an event per real-time call: their FRS are independent
 
 
 def assessment_times(crash_time: float) -> np.ndarray:
@@ -88,6 +91,17 @@ def ego_plan(event, t: float) -> np.ndarray:
     return event.ego(t + DT * np.arange(1, STEPS + 1)).position - event.other(t).position
 
 
+def skip_after_alarm(result, name: str, rows: np.ndarray) -> None:
+    """Blank the times of ``rows`` after ``name``'s first alarm, as a loop that stops assessing at
+    the first alarm leaves them (NaN)."""
+    hit = np.flatnonzero(alarms(result.p_col[name][rows]))
+    if len(hit):
+        later = rows[hit[0] + 1:]
+        result.p_col[name][later], result.p_step[name][later] = np.nan, np.nan
+        if name in result.frs:
+            result.frs[name][later] = 0.0
+
+
 @dataclass
 class LoopResult:
     """P_col per assessment time for each approach ("predicted", "markov", "markov_measured").
@@ -136,7 +150,8 @@ class RiskLoop:
         collision: "product" or "first_hit".
         keep_frs: keep the FRS position marginals (for figures and recordings).
         stop_above: skip an approach's later times once its P_col exceeded the threshold (sweeps
-            need only the first crossing).
+            need only the first crossing; the times of the crossing's call after it are assessed,
+            ``TIMES_PER_CALL`` at a time, and blanked).
         progress: show a progress bar over an event's assessment times.
         confidence: a `predictor.confidence.Settings` to weight the predicted mixtures by the
             other car's belief (None: off).
@@ -148,7 +163,7 @@ class RiskLoop:
         self.names = ("predicted",) + tuple(n for n in approaches if n != "predicted")
         self.keep_frs, self.stop_above, self.progress = keep_frs, stop_above, progress
         self.confidence = confidence
-        self.approaches = Approaches(engine, self.names, collision, batch=1, steps=STEPS,
+        self.approaches = Approaches(engine, self.names, collision, batch=TIMES_PER_CALL, steps=STEPS,
                                      modes=modes(confidence))
 
     def predict(self, event, times):
@@ -178,17 +193,25 @@ class RiskLoop:
             result.frs = {n: np.zeros((len(times), STEPS + 1, g.x.n, g.y.n), np.float32) for n in names}
         box = Vehicle(event.length, event.width)
         seconds, calls = dict(self.approaches.seconds), dict(self.approaches.calls)
-        for i, t in enumerate(tqdm(times, desc=event.name, unit="assessment", disable=not self.progress)):
-            now = event.other(t)
-            state = [[0.0, 0.0, now.velocity[0, 0], now.velocity[0, 1]]]
-            due = [n for n in names if not (self.stop_above and i and alarms(np.nanmax(result.p_col[n][:i])))]
-            scored = self.approaches.assess(prediction, [i], state, now.acceleration, ego_plan(event, t)[None, None],
-                                            [box], names=due, keep_frs=self.keep_frs)
+        bar = tqdm(total=len(times), desc=event.name, unit="assessment", disable=not self.progress)
+        for start in range(0, len(times), TIMES_PER_CALL):
+            rows = np.arange(start, min(start + TIMES_PER_CALL, len(times)))
+            now = event.other(times[rows])
+            states = np.concatenate([np.zeros((len(rows), 2)), now.velocity], axis=1)
+            plans = np.stack([ego_plan(event, t) for t in times[rows]])[:, None]
+            due = [n for n in names if not (self.stop_above and alarms(np.nanmax(result.p_col[n][:start],
+                                                                               initial=0.0)))]
+            scored = self.approaches.assess(prediction, rows, states, now.acceleration, plans, [box] * len(rows),
+                                            names=due, keep_frs=self.keep_frs)
             for name, (p_step, frs) in scored.items():
-                result.p_step[name][i] = p_step[0, 0]
-                result.p_col[name][i] = combine(p_step[0, 0], self.collision)
+                result.p_step[name][rows] = p_step[:, 0]
+                result.p_col[name][rows] = combine(p_step[:, 0], self.collision)
                 if self.keep_frs:
-                    result.frs[name][i] = frs[0]
+                    result.frs[name][rows] = frs
+                if self.stop_above:
+                    skip_after_alarm(result, name, rows)
+            bar.update(len(rows))
+        bar.close()
         result.beliefs = beliefs
         result.seconds = {n: self.approaches.seconds[n] - seconds[n] for n in names}
         result.calls = {n: self.approaches.calls[n] - calls[n] for n in names}
