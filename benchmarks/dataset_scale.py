@@ -4,7 +4,7 @@ processes (`dask scheduler` and `dask worker`, started here on this machine), wi
 memory per worker and the cost per million assessments.
 
     python benchmarks/dataset_scale.py [--recordings 2] [--minutes 2] [--workers 2] [--device cpu]
-                                       [--data DIR] [--json OUT.json]
+                                       [--approaches predicted] [--data DIR] [--json OUT.json]
 
 The slice (`warpfrs data generate --recordings R --minutes M`, or `--data DIR`) runs each command
 as a user runs it, in a subprocess, once per way of running. Rates: ghosts a second for
@@ -90,6 +90,7 @@ def main() -> None:
     ap.add_argument("--data", help="a folder of highD-format recordings instead of simulating")
     ap.add_argument("--workers", type=int, default=2, help="local workers and cluster worker processes (default 2)")
     ap.add_argument("--device", default="cpu", help="cpu | cuda | auto (default cpu)")
+    ap.add_argument("--approaches", default="predicted", help="the commands' --approaches (default predicted)")
     ap.add_argument("--json", help="write the table to OUT.json")
     args = ap.parse_args()
     wf = [sys.executable, "-m", "warpfrs.cli"]
@@ -101,8 +102,9 @@ def main() -> None:
                                  str(args.minutes), "--seed", "11", "--jobs", str(args.workers)], check=True,
                            capture_output=True)
         minutes = recorded_minutes(data)
-        commands = {"calibrate": wf + ["calibrate", data, "--device", args.device],
-                    "assess": wf + ["assess", "--recording", data, "--ego", "all", "--device", args.device]}
+        common = ["--device", args.device, "--approaches", args.approaches]
+        commands = {"calibrate": wf + ["calibrate", data, *common],
+                    "assess": wf + ["assess", "--recording", data, "--ego", "all", *common]}
         rows = []
         scheduler, worker = cluster(args.workers)
         try:
@@ -128,8 +130,9 @@ def main() -> None:
         table.append({**row, "per_second": round(rate, 1), "highd_volume": round(volume),
                       "highd_hours": round(volume / rate / 3600, 2), "hours_per_million": round(per_million, 3),
                       "core_hours_per_million": round(per_million * args.workers, 3)})
-    print(f"\n{os.cpu_count()} cores; device {args.device}; slice: {minutes:.1f} recorded minutes "
-          f"({args.data or f'{args.recordings} x {args.minutes:g} min simulated'}); {args.workers} worker processes")
+    print(f"\n{os.cpu_count()} cores; device {args.device}; approaches {args.approaches}; slice: {minutes:.1f} "
+          f"recorded minutes ({args.data or f'{args.recordings} x {args.minutes:g} min simulated'}); "
+          f"{args.workers} worker processes")
     print("| command | run on | in the slice | wall s | per s | peak MB per process | highD-sized volume | "
           "highD-sized hours | hours per million | core-hours per million |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
@@ -139,7 +142,8 @@ def main() -> None:
               f"{r['core_hours_per_million']} |")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"cores": os.cpu_count(), "device": args.device, "workers": args.workers,
+            json.dump({"cores": os.cpu_count(), "device": args.device, "approaches": args.approaches,
+                       "workers": args.workers,
                        "recorded_minutes": minutes, "rows": table}, fh, indent=1)
 
 

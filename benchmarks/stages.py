@@ -125,11 +125,11 @@ def main(argv=None) -> int:
     run = execution.run
 
     def timed_run(*a, **k):
-        marks["units_start"] = time.perf_counter()
+        marks["units_start"], marks["before"] = time.perf_counter(), dict(clock.seconds)
         try:
             return run(*a, **k)
         finally:
-            marks["units_stop"] = time.perf_counter()
+            marks["units_stop"], marks["during"] = time.perf_counter(), dict(clock.seconds)
 
     execution.run = timed_run
     busy = GpuBusy()
@@ -142,18 +142,19 @@ def main(argv=None) -> int:
     if "units_start" not in marks:
         raise SystemExit("stages: the command ran no units")
     units = marks["units_stop"] - marks["units_start"]
-    inside = {k: round(v, 3) for k, v in sorted(clock.seconds.items(), key=lambda kv: -kv[1])}
+    during = {k: v - marks["before"].get(k, 0.0) for k, v in marks["during"].items()}  # (the units' share)
+    inside = {k: round(v, 3) for k, v in sorted(during.items(), key=lambda kv: -kv[1]) if v > 0}
     record = {"command": command, "status": status,
               "start_up_s": round(marks["units_start"] - start + (start_wall - born), 3),
               "units_s": round(units, 3), "after_units_s": round(end - marks["units_stop"], 3),
               "stages_s": inside, "calls": clock.calls,
-              "other_in_units_s": round(units - sum(clock.seconds.values()), 3),
+              "other_in_units_s": round(units - sum(during.values()), 3),
               "gpu_busy_percent": busy.mean(marks["units_start"], marks["units_stop"])}
     print(f"\nstages of `warpfrs {' '.join(command)}`")
     print(f"  start-up (process start to the first unit) {record['start_up_s']:8.2f} s")
     print(f"  units {units:8.2f} s" + (f", GPU busy {record['gpu_busy_percent']} %" if busy.samples else ""))
     for stage, seconds in inside.items():
-        print(f"    {stage:22s} {seconds:8.2f} s  {100 * seconds / units:5.1f} %  ({clock.calls[stage]} calls)")
+        print(f"    {stage:22s} {seconds:8.2f} s  {100 * seconds / units:5.1f} %")
     print(f"    {'other in units':22s} {record['other_in_units_s']:8.2f} s")
     print(f"  after units {record['after_units_s']:8.2f} s")
     if args.json:

@@ -251,29 +251,49 @@ GUARD_COLOURS = {"none": "k", "ttc": "C3", **COLOURS}
 
 def guard_figure(path: str, systems: dict, title: str):
     """Write crashes per 100 hazard episodes against false interventions per 100 km of hazard-free
-    driving of a guardian sweep (``warpfrs guard``: system -> rows) to the PNG ``path``, a curve
-    per system, a point per threshold (labelled with it). Returns the figure."""
+    driving of a guardian sweep (``warpfrs guard``: system -> rows) to the PNG ``path``: on the left
+    a curve per system, a point per threshold (labelled with it); on the right the same crashes as
+    bars, one per system and threshold, each labelled with its false interventions, which stay
+    readable where many points share a false-intervention rate (0 when no system intervened
+    falsely). Returns the figure."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 5.5), layout="constrained")
-    ax = fig.subplots()
+    fig = Figure(figsize=(12, 5.5), layout="constrained")
+    curve, bars = fig.subplots(1, 2, width_ratios=(1.2, 1))
+    rates = [r["false_interventions_per_100km"] for rows in systems.values() for r in rows
+             if r["false_interventions_per_100km"] is not None]
+    top = max(rates, default=0.0)
+    position, ticks = 0, []
     for name, rows in systems.items():
         shown = sorted((r for r in rows if r["false_interventions_per_100km"] is not None),
                        key=lambda r: (r["false_interventions_per_100km"], -r["crashes_per_100"]))
         x = [r["false_interventions_per_100km"] for r in shown]
         y = [r["crashes_per_100"] for r in shown]
-        ax.plot(x, y, GUARD_STYLES[name], color=GUARD_COLOURS[name], ms=6 if name != "none" else 12,
-                label=GUARD_LABELS[name])
+        curve.plot(x, y, GUARD_STYLES[name], color=GUARD_COLOURS[name], ms=6 if name != "none" else 12,
+                   label=GUARD_LABELS[name])
         for xi, yi, r in zip(x, y, shown):
             if r["threshold"] is not None:
-                ax.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points", xytext=(5, 3), fontsize=7,
-                            color=GUARD_COLOURS[name])
-    ax.set_xlabel("false interventions per 100 km (hazard-free episodes)")
-    ax.set_ylabel("crashes per 100 hazard episodes")
-    ax.set_title(f"{title}\na point per threshold (TTC: s; P_col: its value); lower left is better", fontsize=10)
-    ax.set_ylim(bottom=0)
-    ax.set_xlim(left=0)
-    ax.legend(fontsize=8, loc="best")
+                curve.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points", xytext=(5, 3), fontsize=7,
+                               color=GUARD_COLOURS[name])
+        for r in sorted(rows, key=lambda r: r["threshold"] if r["threshold"] is not None else 0):
+            bars.bar(position, r["crashes_per_100"], color=GUARD_COLOURS[name], width=0.8)
+            fi = r["false_interventions_per_100km"]
+            bars.annotate("" if fi is None else f"{fi:.3g}", (position, r["crashes_per_100"]),
+                          textcoords="offset points", xytext=(0, 2), ha="center", fontsize=7)
+            unit = " s" if name == "ttc" else ""
+            ticks.append((position, "none" if r["threshold"] is None else f"{name} {r['threshold']:g}{unit}"))
+            position += 1
+        position += 0.5
+    curve.set_xlabel("false interventions per 100 km (hazard-free episodes)")
+    curve.set_ylabel("crashes per 100 hazard episodes")
+    curve.set_title("a point per threshold (TTC: s; P_col: its value); lower left is better", fontsize=9)
+    curve.set_ylim(bottom=0)
+    curve.set_xlim(-0.03 * (top or 1.0), 1.1 * top or 1.0)
+    curve.legend(fontsize=8, loc="best")
+    bars.set_xticks([t for t, _ in ticks], [label for _, label in ticks], rotation=60, fontsize=7, ha="right")
+    bars.set_ylabel("crashes per 100 hazard episodes")
+    bars.set_title("per system and threshold; above each bar its false interventions per 100 km", fontsize=9)
+    fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=DPI)
     return fig
 

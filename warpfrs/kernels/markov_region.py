@@ -1,11 +1,12 @@
 """Warp kernels of the Markov baseline's real-time path (`realtime/markov.py`).
 
-The chain is stored only over each vehicle's sheared region of each step (input major on CUDA,
-cell major on the CPU: `at`), and moved by a gather: `lines` tabulates where the cells of each road pair, (x, vx) and (y, vy), get their
-mass from under each input row (at most 2 x 2 sources, among the pairs that hold mass), `step` has
-one thread per target cell that sums its sources for every input and scores or absorbs the cell
-against the ego, and `mix_region` mixes the cells that hold mass before the next move (the mix of
-`kernels/markov_mix.py`); no atomics but the collision sums, every slot written once.
+The chain is stored only over each vehicle's sheared region of each step (input major on CUDA, cell
+major on the CPU: `at`), and moved by a gather: `lines` tabulates where the cells of each road
+pair, (x, vx) and (y, vy), get their mass from under each input row (at most 2 x 2 sources, among
+the pairs that hold mass), `step` has one thread per target cell that sums its sources for every
+input and scores or absorbs the cell against the ego, and `mix_region` mixes the cells that hold
+mass before the next move (the mix of `kernels/markov_mix.py`); no atomics but the collision sums,
+every slot written once.
 """
 import warp as wp
 

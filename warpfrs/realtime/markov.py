@@ -1,11 +1,12 @@
 """The Markov baseline (docs/engine.md, "The Markov baseline") for many vehicles per call, as a
 safety loop or a large evaluation runs it: the batched counterpart of `RealtimeFRS`.
 
-The joint chain over (state, input) is kept only over each vehicle's sheared support region of
-each step (`support.sheared`: a velocity box with a position row per velocity cell), one float
-per region cell and input (input major on CUDA, cell major on the CPU). The regions depend on a vehicle's initial cells and on the
-velocity cells that cannot move (no admissible input of positive priority), which gamma and the
-priorities fix, so they are exact, and they are cached per initial box (`regions.RegionPlans`).
+The joint chain over (state, input) is kept only over each vehicle's sheared support region of each
+step (`support.sheared`: a velocity box with a position row per velocity cell), one float per
+region cell and input (input major on CUDA, cell major on the CPU). The regions depend on a
+vehicle's initial cells and on the velocity cells that cannot move (no admissible input of positive
+priority), which gamma and the priorities fix, so they are exact, and they are cached per initial
+box (`regions.RegionPlans`).
 
 A call stages the vehicles' start inputs, initial masses, ego plans, boxes and regions
 (`base.Realtime`) and runs 3 K + 3 launches of fixed capacity (`kernels/markov_region.py`): the
