@@ -12,9 +12,10 @@ _POOL = {}  # the process' worker threads by count, made on first use
 
 
 def threads(batch: int, wanted: int = None) -> int:
-    """Launches to run at once for `batch` vehicles: `wanted` (default the CPU's cores), at most one
-    per vehicle."""
-    return max(1, min(wanted or os.cpu_count() or 1, batch))
+    """Launches to run at once for `batch` vehicles: `wanted` (default the cores this process may
+    run on), at most one per vehicle."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(wanted or cores or 1, batch))
 
 
 def groups(work: np.ndarray, count: int) -> list:
