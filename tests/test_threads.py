@@ -68,3 +68,18 @@ def test_a_second_thread_inside_one_object_is_refused():
     with guard:  # free again once the first thread left
         seen.append("entered")
     assert seen == ["entered"]
+
+
+def test_core_groups_cover_every_vehicle_with_work_once():
+    from warpfrs.realtime import cores
+
+    work = np.cumsum([0, 5, 0, 5, 10, 30, 0])                 # vehicles 0..5; 1 and 5 have none
+    for count in (1, 2, 3, 8):
+        parts = cores.groups(work, count)
+        covered = [b for first, n in parts for b in range(first, first + n)]
+        assert len(parts) <= count and covered == sorted(set(covered))
+        assert {0, 2, 3, 4} <= set(covered) and all(work[first + n] > work[first] for first, n in parts)
+    assert cores.groups(work, 2) == [(0, 4), (4, 2)]          # 20 cells, then the 30 of vehicle 4
+    done = []
+    cores.run(lambda first, n: done.append((first, n)), [(0, 2), (2, 3)])
+    assert sorted(done) == [(0, 2), (2, 3)]
