@@ -25,6 +25,8 @@ from warpfrs.realtime import RealtimeFRS, RealtimeMarkov
 APPROACHES = ("predicted", "markov", "markov_measured")
 MARKOV_STARTS = {"markov": "zero", "markov_measured": "measured"}  # approach -> its initial input
 BATCH = 64  # vehicles (or ghosts) per real-time call
+CPU_MARKOV_BATCH = 8  # the Markov path's on the CPU: more gains its core groups nothing, and its chain
+                      # of 64 vehicles on the moving-wide grid would hold about 8 GB
 
 
 def modes(confidence=None) -> int:
@@ -96,8 +98,9 @@ class Approaches:
         engine: the `Engine` (grid, inputs, dt, mapping, device) every approach runs on.
         names: which of `APPROACHES` to run.
         collision: "product" or "first_hit".
-        batch: vehicles per real-time call, at most; halved while the kernels' indexing or the
-            device's memory refuse it (`fitted`).
+        batch: vehicles per real-time call, at most (the Markov path's at most
+            `CPU_MARKOV_BATCH` on the CPU); halved while the kernels' indexing or the device's memory
+            refuse it (`fitted`).
         steps: K, FRS steps per assessment.
         ego: the ego's box (default 4 m x 2 m).
         modes: mixture components per step of the predicted approach's models (3 maneuvers; S x 3
@@ -111,8 +114,9 @@ class Approaches:
         self.realtime = (fitted(lambda b: RealtimeFRS(engine, steps, modes=modes, batch=b, collision=collision,
                                                       ego=self.ego), batch)
                          if "predicted" in self.names else None)
+        markov_batch = batch if engine.device.startswith("cuda") else min(batch, CPU_MARKOV_BATCH)
         self.markov = (fitted(lambda b: RealtimeMarkov(engine, steps, batch=b, collision=collision, ego=self.ego),
-                              batch)
+                              markov_batch)
                        if any(n in MARKOV_STARTS for n in self.names) else None)
         self.seconds = dict.fromkeys(self.names, 0.0)
         self.calls = dict.fromkeys(self.names, 0)
