@@ -66,7 +66,8 @@ def test_stop_above_skips_times_after_the_crossing(engine):
     for name, p in r.p_col.items():
         first = np.flatnonzero(p > risk_loop.THRESHOLD)[0]
         assert np.all(np.isnan(p[first + 1:])) and np.all(np.isfinite(p[:first + 1]))
-        assert first + 1 <= r.calls[name] < first + 1 + risk_loop.TIMES_PER_CALL  # (the rest of its call's times)
+        per_call = risk_loop.TIMES_PER_CALL  # the alarm's call assesses its later times too, then blanks them
+        assert r.calls[name] == min(-(-(first + 1) // per_call) * per_call, len(p))
 
 
 class _Limited:

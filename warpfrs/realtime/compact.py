@@ -39,8 +39,8 @@ class CompactSteps:
         cells and cell_mass INITIAL_CELLS a vehicle), then redo completely those whose moves
         left more than BUDGET behind."""
         args = (p, q, cells, cell_mass, ego, absorb, summary)
-        bounds = np.linspace(0, count, min(self.threads, count) + 1).astype(int)
-        cores.run(self._launch, [(args, int(lo), int(hi - lo), self.floor) for lo, hi in zip(bounds[:-1], bounds[1:])])
+        cores.run(lambda first, n: self._launch(args, first, n, self.floor),
+                  cores.groups(np.arange(count + 1), self.threads))  # (about as many vehicles each)
         if self.floor > 0:
             left = summary.numpy()[:count, 2 * self.steps:].sum(axis=1)
             for b in np.flatnonzero(left > BUDGET):

@@ -29,13 +29,11 @@ def groups(work: np.ndarray, count: int) -> list:
 def run(task, parts: list) -> None:
     """task(*part) for every part of `parts`, the first on the calling thread and the others at once
     on the process' worker threads."""
-    if len(parts) > 1:
-        if len(parts) - 1 not in _POOL:
-            _POOL[len(parts) - 1] = ThreadPoolExecutor(len(parts) - 1, thread_name_prefix="warpfrs-cpu")
-        pending = [_POOL[len(parts) - 1].submit(task, *part) for part in parts[1:]]
-    else:
-        pending = []
-    if parts:
-        task(*parts[0])
+    helpers = len(parts) - 1
+    if helpers > 0 and helpers not in _POOL:
+        _POOL[helpers] = ThreadPoolExecutor(helpers, thread_name_prefix="warpfrs-cpu")
+    pending = [_POOL[helpers].submit(task, *part) for part in parts[1:]]
+    for part in parts[:1]:
+        task(*part)
     for job in pending:
         job.result()
