@@ -60,14 +60,17 @@ def timed(command: list, watched=None) -> dict:
 
 def cluster(workers: int):
     """A local `dask scheduler` and `dask worker` of `workers` single-threaded processes, as a
-    cluster's machines start them (`scenarios.execution`)."""
+    cluster's machines start them (`scenarios.execution`), returned once every worker has joined."""
+    from distributed import Client
+
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    address = f"tcp://127.0.0.1:{PORT}"
     scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--port", str(PORT),
                                   "--dashboard-address", ":0"], **quiet)
-    time.sleep(3)
-    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", f"tcp://127.0.0.1:{PORT}",
-                               "--nworkers", str(workers), "--nthreads", "1", "--name", "local"], **quiet)
-    time.sleep(8)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
+                               str(workers), "--nthreads", "1", "--name", "local"], **quiet)
+    with Client(address, timeout=60) as client:
+        client.wait_for_workers(workers, timeout=120)
     return scheduler, worker
 
 
@@ -114,7 +117,8 @@ def main() -> None:
                                              psutil.Process(worker.pid))):
                     out = os.path.join(tmp, f"{name}-{way}.json")
                     row = {"command": name, "way": way, **timed(command + extra + ["--json", out], watched)}
-                    summary = json.load(open(out))
+                    with open(out) as fh:
+                        summary = json.load(fh)
                     row["count"] = (summary["counts"]["ghosts"] if name == "calibrate"
                                     else summary["summary"]["neighbour_times"])
                     rows.append(row)
