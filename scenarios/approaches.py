@@ -5,12 +5,14 @@
   its batched real-time path (`RealtimeMarkov`);
 - `markov_measured`: the same started on the measured acceleration's cell.
 
-A call scores B vehicles, vehicle b against G plans of its own. In the product mode one FRS per
-vehicle serves all its plans (the FRS's position marginals scored once per plan); in the
-first-hit mode the absorbed mass depends on the plan, so every (vehicle, plan) pair gets its own
-FRS, batched on the real-time paths. Every FRS is in its vehicle's grid frame: anchored at its
-position at t, so `states` are (0, 0, vx, vy) and `plans` are relative to that position (on a
-moving grid the paths see them from the moving frame themselves).
+A call scores B vehicles, vehicle b against G plans of its own (`assess`), or any number of
+(vehicle, plan, ego box) pairs (`assess_pairs`: many egos' plans against shared vehicles). In the
+product mode one FRS per vehicle serves all its plans (each plan scored on the FRS left on the
+device, `Realtime.score` with `against`); in the first-hit mode the absorbed mass depends on the
+plan, so every pair gets its own FRS, batched on the real-time paths. Every FRS is in its
+vehicle's grid frame: anchored at its position at t, so `states` are (0, 0, vx, vy) and `plans`
+are relative to that position (on a moving grid the paths see them from the moving frame
+themselves).
 """
 import time
 from typing import Protocol
@@ -54,12 +56,13 @@ class RealtimePath(Protocol):
     def marginals(self) -> np.ndarray: ...
 
 
-def in_batches(realtime: RealtimePath, inputs, states, plans, vehicles, keep_frs: bool) -> tuple:
+def in_batches(realtime: RealtimePath, inputs, states, plans, vehicles, after=None) -> tuple:
     """`realtime.assess` over any number of vehicles, `batch` at a time; a call whose vehicles
     occupy more cells than the kernels can index is split in halves until each part fits.
-    inputs, states, plans, vehicles: one entry per vehicle (what `assess` takes). Returns (P_k
-    (count, K), the marginals (count, K + 1, nx, ny) or None without `keep_frs`)."""
-    p_step, frs = [], []
+    inputs, states, plans, vehicles: one entry per vehicle (what `assess` takes); `after(part)`
+    runs right after the call of the vehicles `part` (a slice), while their FRS is on the device.
+    Returns (P_k (count, K), the list of what `after` returned, in order)."""
+    p_step, extra = [], []
 
     def call(part: slice):
         try:
@@ -71,12 +74,12 @@ def in_batches(realtime: RealtimePath, inputs, states, plans, vehicles, keep_frs
             call(slice(part.start, middle))
             call(slice(middle, part.stop))
             return
-        if keep_frs:
-            frs.append(realtime.marginals())
+        if after is not None:
+            extra.append(after(part))
 
     for s in range(0, len(inputs), realtime.batch):
         call(slice(s, min(s + realtime.batch, len(inputs))))
-    return np.concatenate(p_step), np.concatenate(frs) if keep_frs else None
+    return np.concatenate(p_step), extra
 
 
 def fitted(build, batch: int):
@@ -152,46 +155,82 @@ class Approaches:
             raise InputError(f"plans: expected (vehicles, plans, {self.steps}, 2), got {list(plans.shape)}")
         if keep_frs and self.collision == "first_hit" and plans.shape[1] != 1:
             raise InputError("keep_frs: the first-hit FRS depends on the plan; give one plan per vehicle")
+        B, G = plans.shape[:2]
+        scored = self.assess_pairs(prediction, index, states, accels, vehicles, np.repeat(np.arange(B), G),
+                                   plans.reshape(B * G, self.steps, 2), [self.ego] * (B * G), names, keep_frs)
+        return {name: (p_step.reshape(B, G, self.steps), None if frs is None else frs[::G])
+                for name, (p_step, frs) in scored.items()}
+
+    def assess_pairs(self, prediction, index, states, accels, vehicles, owner, plans, egos, names=None,
+                     keep_frs=False) -> dict:
+        """P_k of P (vehicle, plan, ego box) pairs, per approach: the B vehicles as in `assess`
+        (prediction rows `index`, states, measured accelerations, boxes), pair p the plan plans[p]
+        (K, 2) of an ego with box egos[p] against vehicle owner[p], in that vehicle's grid frame.
+        In the product mode each vehicle gets one FRS, whatever its number of pairs. Returns
+        name -> (P_k (P, K) float64, the position marginals (P, K+1, nx, ny) of each pair's FRS
+        with `keep_frs`, else None)."""
+        owner, plans = np.asarray(owner, dtype=np.int64), np.asarray(plans, dtype=np.float64)
+        if plans.shape != (len(owner), self.steps, 2) or len(egos) != len(owner) or (
+                len(owner) and (owner.min() < 0 or owner.max() >= len(states))):
+            raise InputError(f"pairs: expected a vehicle number < {len(states)}, a plan ({self.steps}, 2) and an "
+                             f"ego box per pair, got {len(owner)} numbers, plans {list(plans.shape)}, "
+                             f"{len(egos)} boxes")
         out = {}
         for name in self.names if names is None else names:
             start = time.perf_counter()
             if name == "predicted":
-                out[name] = self._predicted(prediction, index, states, plans, vehicles, keep_frs)
+                inputs = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i],
+                                         prediction.rho[i]) for i in index]
             else:
-                out[name] = self._markov(MARKOV_STARTS[name], states, accels, plans, vehicles, keep_frs)
+                inputs = list(np.asarray(accels, dtype=float) if MARKOV_STARTS[name] == "measured"
+                              else np.zeros((len(states), 2)))
+            realtime = self.realtime if name == "predicted" else self.markov
+            run = self._first_hit if self.collision == "first_hit" else self._product
+            out[name] = run(realtime, inputs, states, vehicles, owner, plans, list(egos), keep_frs)
             self.seconds[name] += time.perf_counter() - start
-            self.calls[name] += len(states) * (plans.shape[1] if self.collision == "first_hit" else 1)
+            self.calls[name] += len(owner) if self.collision == "first_hit" else len(states)
         return out
 
-    def _predicted(self, prediction, index, states, plans, vehicles, keep_frs):
-        models = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i], prediction.rho[i])
-                  for i in index]
-        return self._run(self.realtime, models, states, plans, vehicles, keep_frs)
+    def _product(self, realtime, inputs, states, vehicles, owner, plans, egos, keep_frs) -> tuple:
+        """P_k (P, K) and the marginals (or None) of the pairs from one FRS per vehicle: straight
+        from the calls where each vehicle has one pair against the path's ego, else each call's
+        pairs scored on its FRS on the device (`Realtime.score` with `against`)."""
+        first = np.zeros(len(states), dtype=np.int64)
+        first[owner[::-1]] = np.arange(len(owner))[::-1]  # each vehicle's first pair (a vehicle without one: any plan)
+        direct = np.array_equal(owner, np.arange(len(states))) and all(e == realtime.ego for e in egos)
 
-    def _markov(self, start, states, accels, plans, vehicles, keep_frs):
-        starts = np.asarray(accels, dtype=float) if start == "measured" else np.zeros((len(states), 2))
-        return self._run(self.markov, list(starts), states, plans, vehicles, keep_frs)
+        def after(part: slice):
+            mine = np.flatnonzero((owner >= part.start) & (owner < part.stop))
+            p_step = None
+            if not direct and len(mine):
+                p_step = realtime.score(plans[mine], np.zeros((part.stop - part.start, 2)),
+                                        ego=[egos[p] for p in mine], against=owner[mine] - part.start)
+            return mine, p_step, realtime.marginals() if keep_frs else None
 
-    def _run(self, realtime: RealtimePath, inputs, states, plans, vehicles, keep_frs):
-        """P_k (B, G, K) and the marginals (or None) of one real-time path: `inputs` are what its
-        `assess` takes first per vehicle (models, or start accelerations)."""
-        B, G = plans.shape[:2]
-        if self.collision == "first_hit":  # a FRS per (vehicle, plan)
-            pairs = [(b, g) for b in range(B) for g in range(G)]
-            p_step, frs = in_batches(realtime, [inputs[b] for b, _ in pairs], [states[b] for b, _ in pairs],
-                                     [plans[b, g] for b, g in pairs], [vehicles[b] for b, _ in pairs], keep_frs)
-            return p_step.reshape(B, G, self.steps), frs
-        p_step, frs = in_batches(realtime, inputs, states, plans[:, 0], vehicles, keep_frs or G > 1)
-        if G == 1:
-            return p_step[:, None], frs if keep_frs else None
-        drift = self.engine.grid.drift(np.asarray(states, dtype=float)[:, 2:])[0]
-        seen = self.engine.frame_plans(plans, drift[:, None])  # as the FRS's frame does
-        scored = np.stack([self.engine.collision(self._device(frs[b]), vehicles[b], self.ego, seen[b])
-                           for b in range(B)])
-        return scored, frs if keep_frs else None
+        p_call, parts = in_batches(realtime, inputs, states, list(plans[first]), vehicles, after)
+        p_step = p_call if direct else np.zeros((len(owner), self.steps))
+        for mine, part_p, _ in parts if not direct else ():
+            if part_p is not None:
+                p_step[mine] = part_p
+        frs = np.concatenate([part_frs for _, _, part_frs in parts])[owner] if keep_frs else None
+        return p_step, frs
 
-    def _device(self, marginal: np.ndarray):
-        """A (K + 1, nx, ny) host marginal as the engine's (K + 1, nx ny) device array."""
-        wp = self.engine.wp
-        flat = np.ascontiguousarray(marginal.reshape(marginal.shape[0], -1), dtype=np.float32)
-        return wp.array(flat, dtype=wp.float32, device=self.engine.device)
+    def _first_hit(self, realtime, inputs, states, vehicles, owner, plans, egos, keep_frs) -> tuple:
+        """P_k (P, K) and the marginals (or None) of the pairs, an FRS per pair; the pairs of each
+        ego box in calls of their own (a call scores one ego's box)."""
+        p_step, frs, ego = np.zeros((len(owner), self.steps)), None, realtime.ego
+        try:
+            for box in dict.fromkeys(egos):
+                mine = np.flatnonzero([e == box for e in egos])
+                realtime.ego = box
+                p_step[mine], parts = in_batches(realtime, [inputs[b] for b in owner[mine]],
+                                                 [states[b] for b in owner[mine]], list(plans[mine]),
+                                                 [vehicles[b] for b in owner[mine]],
+                                                 (lambda part: realtime.marginals()) if keep_frs else None)
+                if keep_frs:
+                    marginals = np.concatenate(parts)
+                    frs = np.zeros((len(owner),) + marginals.shape[1:]) if frs is None else frs
+                    frs[mine] = marginals
+        finally:
+            realtime.ego = ego
+        return p_step, frs

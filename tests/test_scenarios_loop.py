@@ -91,12 +91,15 @@ class _Limited:
 def test_a_call_too_large_for_the_kernels_is_split_until_it_fits():
     states = [[float(i), 0.0, 0.0, 0.0] for i in range(11)]
     limited = _Limited(batch=8, fit=3)
-    p, frs = in_batches(limited, [None] * 11, states, [None] * 11, [None] * 11, keep_frs=True)
+    parts = []
+    p, frs = in_batches(limited, [None] * 11, states, [None] * 11, [None] * 11,
+                        lambda part: parts.append(part) or limited.marginals())
     np.testing.assert_array_equal(p[:, 0], np.arange(11))  # every vehicle once, in order
-    np.testing.assert_array_equal(frs[:, 0, 0], np.arange(11) + 0.5)
+    np.testing.assert_array_equal(np.concatenate(frs)[:, 0, 0], np.arange(11) + 0.5)  # each part's, after its call
+    assert [(s.start, s.stop) for s in parts] == [(0, 2), (2, 4), (4, 6), (6, 8), (8, 11)]
     assert limited.calls == [8, 4, 2, 2, 4, 2, 2, 3]  # 8 -> 4 + 4 -> 2 + 2 each; the last 3 fit
     with pytest.raises(BatchTooLarge):
-        in_batches(_Limited(batch=8, fit=0), [None], states[:1], [None], [None], keep_frs=False)
+        in_batches(_Limited(batch=8, fit=0), [None], states[:1], [None], [None])
 
 
 def test_a_batch_the_device_cannot_hold_is_built_smaller():

@@ -63,6 +63,44 @@ def test_score_equals_assess_for_every_candidate(device, frame, path, rng):
     np.testing.assert_allclose(risk, 1 - np.prod(1 - p_col, axis=1), atol=1e-12)
 
 
+@pytest.mark.parametrize("frame", ["road", "moving"])
+@pytest.mark.parametrize("path", ["predicted", "markov"])
+def test_pairs_equal_assess_with_each_plan_and_ego(device, frame, path, rng):
+    """The pairs form: candidate g against vehicle against[g] only, with an ego box of its own,
+    equals `assess` of that vehicle with that plan and that ego."""
+    engine = engine_on(device, frame)
+    states, origins, candidates = scene(rng)
+    boxes = [Vehicle(4.5, 1.9), Vehicle(12.0, 2.5), Vehicle()]
+    egos = [Vehicle(*rng.uniform((3.5, 1.6), (9.0, 2.8))) for _ in range(G)]
+    against = rng.integers(0, V, G)
+    t = engine.dt * np.arange(1, K + 1)[:, None]
+    candidates = np.stack([origins[v] + np.array(states[v][2:]) * t + rng.normal(0, 1.0, (K, 2)) for v in against])
+    if path == "predicted":
+        inputs = [random_cases.random_model(rng, K, 3) for _ in range(V)]
+        make = lambda ego: RealtimeFRS(engine, K, batch=V, ego=ego)  # noqa: E731
+    else:
+        inputs = [tuple(a) for a in rng.uniform(-1, 1, (V, 2))]
+        make = lambda ego: RealtimeMarkov(engine, K, batch=V, ego=ego)  # noqa: E731
+    realtime = make(None)
+    realtime.assess(inputs, states, [candidates[0] - o for o in origins], vehicles=boxes)
+    got = realtime.score(candidates, origins, ego=egos, against=against)
+    assert got.shape == (G, K) and got.max() > 0.2
+    every = realtime.score(candidates, origins, ego=egos[0])
+    np.testing.assert_allclose(realtime.score(candidates, origins, ego=egos[0], against=against),
+                               every[np.arange(G), against],
+                               atol=1e-12)
+    for g in range(G):
+        v = against[g]
+        alone = make(egos[g]).assess([inputs[v]], [states[v]], [candidates[g] - origins[v]], vehicles=[boxes[v]])
+        np.testing.assert_allclose(got[g], alone[0], atol=1e-6)
+    with pytest.raises(InputError, match="against: expected 4 vehicle numbers"):
+        realtime.score(candidates, origins, against=against + V)
+    with pytest.raises(InputError, match="one per candidate"):
+        realtime.score(candidates, origins, ego=egos[:2], against=against)
+    with pytest.raises(InputError, match="reduce: the pairs form"):
+        realtime.score(candidates, origins, against=against, reduce="vehicles")
+
+
 def test_summed_area_query_matches_numpy(device, rng):
     """The four-corner query over random marginals, frames and boxes against a float64 sum over
     the cells whose centre lies strictly within the summed half extents."""
@@ -112,3 +150,38 @@ def test_first_hit_and_bad_calls_are_refused():
         realtime.score(candidates, origins, ego_spread=(-0.1, 0.0))
     with pytest.raises(InputError, match="reduce"):
         realtime.score(candidates, origins, reduce="sum")
+
+
+@pytest.mark.parametrize("collision", ["product", "first_hit"])
+def test_approach_pairs_equal_one_assessment_per_pair(device, collision, rng):
+    """`Approaches.assess_pairs`: pairs of many egos' plans and boxes against shared vehicles give
+    each pair what an assessment of its vehicle with its plan and its ego box gives."""
+    from types import SimpleNamespace
+
+    from scenarios.approaches import Approaches
+
+    engine = engine_on(device, "moving")
+    states, origins, _ = scene(rng)
+    models = [random_cases.random_model(rng, K, 3) for _ in range(V)]
+    prediction = SimpleNamespace(**{name: np.stack([getattr(m, name) for m in models])
+                                    for name in ("weights", "mean", "std", "rho")})
+    accels = rng.uniform(-1, 1, (V, 2))
+    boxes = [Vehicle(4.5, 1.9), Vehicle(12.0, 2.5), Vehicle()]
+    egos = [Vehicle(4.0, 2.0), Vehicle(6.5, 2.4)]
+    owner = np.array([2, 0, 0, 1, 2, 0])
+    t = engine.dt * np.arange(1, K + 1)[:, None]
+    plans = np.stack([np.array(states[v][2:]) * t + rng.normal(0, 1.0, (K, 2)) for v in owner])
+    pair_egos = [egos[p % 2] for p in range(len(owner))]
+    names = ("predicted", "markov_measured")
+    approaches = Approaches(engine, names, collision, batch=2, steps=K)  # (calls of 2: the pairs span calls)
+    got = approaches.assess_pairs(prediction, range(V), states, accels, boxes, owner, plans, pair_egos,
+                                  keep_frs=True)
+    alone = Approaches(engine, names, collision, batch=1, steps=K)
+    for p, v in enumerate(owner):
+        one = alone.with_ego(pair_egos[p]).assess(prediction, [v], [states[v]], [accels[v]], plans[p][None, None],
+                                                  [boxes[v]], keep_frs=True)
+        for name in names:
+            np.testing.assert_allclose(got[name][0][p], one[name][0][0, 0], atol=1e-6)
+            np.testing.assert_allclose(got[name][1][p], one[name][1][0], atol=1e-6)
+    assert max(got[name][0].max() for name in names) > 0.2
+    assert approaches.calls["predicted"] == (len(owner) if collision == "first_hit" else V)

@@ -4,7 +4,8 @@ Each vehicle's position marginal of each step becomes a summed-area table (`summ
 `summed_columns`, in float64), so that the mass on any rectangle of cells is four reads. The cells
 a plan's box overlaps are a rectangle (`collision.overlap_span`, the overlap rule of `assess`), so
 one thread scores one (candidate, vehicle, step) in O(1) (`score_steps`); `score_vehicles` and
-`score_plans` fold P_k by the product rule on the device, so that less comes back.
+`score_plans` fold P_k by the product rule on the device, so that less comes back; `score_pairs`
+scores each candidate against one vehicle of its own, with a box of its own.
 """
 import warp as wp
 
@@ -64,13 +65,13 @@ def box_mass(L: Lattice, table: wp.array3d(dtype=wp.float64), v: int, k: int, e:
 
 @wp.func
 def step_mass(L: Lattice, table: wp.array3d(dtype=wp.float64), plans: wp.array2d(dtype=wp.vec2d),
-              origins: wp.array2d(dtype=wp.vec2d), half: wp.array(dtype=wp.vec2), g: int, v: int, k: int):
+              origins: wp.array2d(dtype=wp.vec2d), half: wp.vec2, g: int, v: int, k: int):
     """P_k of candidate g against vehicle v at step k + 1: plans (G, K) the ego's centres in the
     road frame, origins[v, k] where vehicle v's grid frame has its origin at that step in the road
-    frame (its position at t plus its frame's drift), half[v] the summed half extents. The centre
+    frame (its position at t plus its frame's drift), `half` the summed half extents. The centre
     is taken to float32 after the subtraction, as `assess` stages it."""
     d = plans[g, k] - origins[v, k]
-    return box_mass(L, table, v, k, wp.vec2(float(d[0]), float(d[1])), half[v])
+    return box_mass(L, table, v, k, wp.vec2(float(d[0]), float(d[1])), half)
 
 
 @wp.kernel
@@ -79,7 +80,17 @@ def score_steps(L: Lattice, table: wp.array3d(dtype=wp.float64), plans: wp.array
                 p_step: wp.array3d(dtype=wp.float64)):
     """p_step[g, v, k] = `step_mass`. One thread per (candidate, vehicle, step)."""
     g, v, k = wp.tid()
-    p_step[g, v, k] = step_mass(L, table, plans, origins, half, g, v, k)
+    p_step[g, v, k] = step_mass(L, table, plans, origins, half[v], g, v, k)
+
+
+@wp.kernel
+def score_pairs(L: Lattice, table: wp.array3d(dtype=wp.float64), plans: wp.array2d(dtype=wp.vec2d),
+                origins: wp.array2d(dtype=wp.vec2d), against: wp.array(dtype=int), half: wp.array(dtype=wp.vec2),
+                p_step: wp.array2d(dtype=wp.float64)):
+    """p_step[g, k] = `step_mass` of candidate g against vehicle against[g] only, with the summed
+    half extents half[g] of that pair. One thread per (candidate, step)."""
+    g, k = wp.tid()
+    p_step[g, k] = step_mass(L, table, plans, origins, half[g], g, against[g], k)
 
 
 @wp.func
@@ -89,7 +100,7 @@ def kept(L: Lattice, table: wp.array3d(dtype=wp.float64), plans: wp.array2d(dtyp
     that float32 sums put a rounding above 1 counts as 1)."""
     keep = wp.float64(1.0)
     for k in range(plans.shape[1]):
-        keep *= wp.max(wp.float64(1.0) - step_mass(L, table, plans, origins, half, g, v, k), wp.float64(0.0))
+        keep *= wp.max(wp.float64(1.0) - step_mass(L, table, plans, origins, half[v], g, v, k), wp.float64(0.0))
     return keep
 
 

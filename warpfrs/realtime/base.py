@@ -126,7 +126,8 @@ class Realtime:
             self._launch_marginals(self._marginal)
         return self._marginal
 
-    def score(self, candidates, origins, ego: Vehicle = None, ego_spread=None, reduce: str = "steps") -> np.ndarray:
+    def score(self, candidates, origins, ego: Vehicle = None, ego_spread=None, reduce: str = "steps",
+              against=None) -> np.ndarray:
         """P_k (G, V, K) float64 of G candidate ego plans against the V vehicles of the last
         `assess`, by its overlap rule, from their FRS left on the device (the product mode only).
 
@@ -136,20 +137,24 @@ class Realtime:
         (default the constructor's); ego_spread: (dx, dy) m, the ego anywhere within +-dx, +-dy of
         each planned centre (a bound set: the overlap box widens by it); reduce: "vehicles" for
         P_col (G, V) by the product rule, "plans" for each candidate's combined risk
-        1 - prod_v (1 - P_col,v) (G,), both folded on the device (`score.py`)."""
+        1 - prod_v (1 - P_col,v) (G,), both folded on the device (`score.py`); against: (G,)
+        vehicle numbers of the last call, candidate g scored against vehicle against[g] only, P_k
+        (G, K), and `ego` may then be one box per candidate (many ego plans each with its own
+        vehicles, as a batch of assessments has them)."""
         with self._caller:
             if self.collision != "product":
                 raise InputError("collision: score needs the product mode; a first-hit FRS absorbs the mass that "
                                  "meets one ego plan, so every candidate needs an FRS of its own (assess each)")
             vehicles = self._last.vehicles if self._count else []
-            candidates, origins, half = check_score(candidates, origins, self._count, self.steps, vehicles,
-                                                    ego or self.ego, ego_spread, reduce)
+            candidates, origins, half, against = check_score(candidates, origins, self._count, self.steps, vehicles,
+                                                             ego or self.ego, ego_spread, reduce, against)
             if self._scorer is None:
                 self._scorer = Scorer(self.engine, self.batch, self.steps)
             if not self._tables_built:  # once per assess: the FRS summed over velocities, then its tables
                 self._scorer.build(self._device_marginals(), self._count)
                 self._tables_built = True
-            return self._scorer.score(self._count, candidates, origins, self._last.drift, half, reduce)
+            return self._scorer.score(self._count, candidates, origins, self._last.drift, half,
+                                      reduce if against is None else "pairs", against)
 
     def region_sizes(self) -> np.ndarray:
         """States in each staged vehicle's launch region at steps 0..K, (batch, K + 1)."""

@@ -23,7 +23,8 @@ from warpfrs.values import numbers
 
 REDUCE = ("steps", "vehicles", "plans")
 GRAPHS = 16  # call shapes kept graphed at once
-SHAPES = {"steps": lambda G, V, K: (G, V, K), "vehicles": lambda G, V, K: (G, V), "plans": lambda G, V, K: (G,)}
+SHAPES = {"steps": lambda G, V, K: (G, V, K), "vehicles": lambda G, V, K: (G, V), "plans": lambda G, V, K: (G,),
+          "pairs": lambda G, V, K: (G, K)}  # pairs: each candidate against one vehicle (`against`)
 
 
 class Scorer:
@@ -57,12 +58,14 @@ class Scorer:
                         inputs=[e.lattice, self._tables, self._totals])
         finite(self._totals.numpy()[:count])
 
-    def score(self, count: int, candidates, origins, drift, half, reduce: str) -> np.ndarray:
+    def score(self, count: int, candidates, origins, drift, half, reduce: str, against=None) -> np.ndarray:
         """P_k (G, count, K), P_col (G, count) or the combined risk (G,) (`reduce`) of candidates
         (G, K, 2) against the first `count` vehicles of the tables `build` made, whose frames are at
         `origins` (count, 2) and drift at `drift` (count, 2) m/s, with the summed half extents
-        `half` (count, 2). On CUDA a call shape seen twice runs as one graph from then on (the
-        copies in, the kernel, the copy out): a planner's calls repeat their shape."""
+        `half` (count, 2); with `against` (G,), reduce "pairs": P_k (G, K) of candidate g against
+        vehicle against[g] only, with the summed half extents half[g] of that pair. On CUDA a call
+        shape seen twice runs as one graph from then on (the copies in, the kernel, the copy out):
+        a planner's calls repeat their shape."""
         e, K = self.engine, self.steps
         G = len(candidates)
         self._fit(G)
@@ -70,7 +73,10 @@ class Scorer:
         origin, half_extent = self._staged_host
         t = e.dt * np.arange(1, K + 1)
         origin[:count] = origins[:, None, :] + drift[:, None, :] * t[None, :, None]  # (count, K, 2)
-        half_extent[:count] = half
+        if reduce == "pairs":
+            self._host["against"][:G], self._host["half"][:G] = against, half
+        else:
+            half_extent[:count] = half
         key = (G, count, reduce)
         if key in self._graphs:
             self._wp.capture_launch(self._graphs[key])
@@ -101,9 +107,15 @@ class Scorer:
         out = self._out[:size].reshape(shape)
         if reduce == "plans":
             out.zero_()
-        kernel = {"steps": kernels.score_steps, "vehicles": kernels.score_vehicles, "plans": kernels.score_plans}
-        wp.launch(kernel[reduce], dim=shape if reduce != "plans" else (count, G), device=e.device,
-                  inputs=[e.lattice, self._tables, self._plans[:G], *self._frames, out])
+        if reduce == "pairs":
+            wp.copy(self._pairs[0], self._staged_pairs[0], count=G)
+            wp.copy(self._pairs[1], self._staged_pairs[1], count=G)
+            wp.launch(kernels.score_pairs, dim=shape, device=e.device,
+                      inputs=[e.lattice, self._tables, self._plans[:G], self._frames[0], *self._pairs, out])
+        else:
+            kernel = {"steps": kernels.score_steps, "vehicles": kernels.score_vehicles, "plans": kernels.score_plans}
+            wp.launch(kernel[reduce], dim=shape if reduce != "plans" else (count, G), device=e.device,
+                      inputs=[e.lattice, self._tables, self._plans[:G], *self._frames, out])
         wp.copy(self._staged_out, self._out, count=size)
 
     def _fit(self, G: int) -> None:
@@ -117,16 +129,22 @@ class Scorer:
         pinned = dev != "cpu"
         self._plans = wp.zeros((self._room, K), dtype=wp.vec2d, device=dev)
         self._staged_plans = wp.zeros((self._room, K), dtype=wp.vec2d, device="cpu", pinned=pinned)
+        # the pairs form's vehicle and summed half extents per candidate
+        self._pairs = (wp.zeros(self._room, dtype=wp.int32, device=dev),
+                       wp.zeros(self._room, dtype=wp.vec2, device=dev))
+        self._staged_pairs = tuple(wp.zeros(a.shape, dtype=a.dtype, device="cpu", pinned=pinned) for a in self._pairs)
         self._out = wp.zeros(self._room * batch * K, dtype=wp.float64, device=dev)
         self._staged_out = wp.zeros(self._room * batch * K, dtype=wp.float64, device="cpu", pinned=pinned)
-        self._host = {"plans": self._staged_plans.numpy(), "out": self._staged_out.numpy()}
+        self._host = {"plans": self._staged_plans.numpy(), "out": self._staged_out.numpy(),
+                      "against": self._staged_pairs[0].numpy(), "half": self._staged_pairs[1].numpy()}
         self._graphs.clear()
 
 
-def check_score(candidates, origins, count: int, steps: int, vehicles: list, ego: Vehicle, spread,
-                reduce: str) -> tuple:
+def check_score(candidates, origins, count: int, steps: int, vehicles: list, ego, spread, reduce: str,
+                against=None) -> tuple:
     """A `score` call's arguments checked against the last call's `count` vehicles: (candidates
-    (G, K, 2), origins (count, 2), the summed half extents (count, 2)), or InputError."""
+    (G, K, 2), origins (count, 2), the summed half extents (count, 2), or (G, 2) per pair with
+    `against`, then the vehicle of each candidate (G,) or None), or InputError."""
     if reduce not in REDUCE:
         raise InputError(f"reduce: expected one of {', '.join(REDUCE)}, got {reduce!r}")
     if count == 0:
@@ -136,10 +154,22 @@ def check_score(candidates, origins, count: int, steps: int, vehicles: list, ego
         raise InputError(f"candidates: expected shape (plans, {steps}, 2), got {list(candidates.shape)}")
     candidates = numbers(candidates, "candidates", candidates.shape)
     origins = numbers(origins, "origins", (count, 2))
-    if not isinstance(ego, Vehicle):
-        raise InputError("ego: expected a Vehicle box (length, width)")
+    G = len(candidates)
+    per_candidate = against is not None and isinstance(ego, (list, tuple))
+    egos = [ego] * G if isinstance(ego, Vehicle) else list(ego) if per_candidate else []
+    if len(egos) != G or not all(isinstance(e, Vehicle) for e in egos):
+        raise InputError("ego: expected a Vehicle box (length, width)"
+                         + ("" if against is None else f", or one per candidate ({G})"))
     spread = numbers((0.0, 0.0) if spread is None else spread, "ego_spread", (2,))
     if np.any(spread < 0):
         raise InputError(f"ego_spread: half widths of the bound box must be >= 0 m, got {spread.tolist()}")
-    half = np.array([half_extents(v, ego) for v in vehicles]) + spread
-    return candidates, origins, half
+    if against is None:
+        return candidates, origins, np.array([half_extents(v, ego) for v in vehicles]) + spread, None
+    if reduce != "steps":
+        raise InputError("reduce: the pairs form (against) returns P_k per candidate; fold it with "
+                         "warpfrs.collision.combine")
+    against = np.asarray(against)
+    if against.shape != (G,) or against.dtype.kind not in "iu" or np.any((against < 0) | (against >= count)):
+        raise InputError(f"against: expected {G} vehicle numbers of the last call, 0 to {count - 1}")
+    half = np.array([half_extents(vehicles[v], e) for v, e in zip(against, egos)]) + spread
+    return candidates, origins, half, against.astype(np.int32)
