@@ -175,21 +175,30 @@ class Approaches:
             raise InputError(f"pairs: expected a vehicle number < {len(states)}, a plan ({self.steps}, 2) and an "
                              f"ego box per pair, got {len(owner)} numbers, plans {list(plans.shape)}, "
                              f"{len(egos)} boxes")
-        out = {}
+        out, pairs = {}, (owner, plans, list(egos), keep_frs)
         for name in self.names if names is None else names:
             start = time.perf_counter()
             if name == "predicted":
-                inputs = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i],
-                                         prediction.rho[i]) for i in index]
+                out[name] = self._predicted(prediction, index, states, vehicles, *pairs)
             else:
-                inputs = list(np.asarray(accels, dtype=float) if MARKOV_STARTS[name] == "measured"
-                              else np.zeros((len(states), 2)))
-            realtime = self.realtime if name == "predicted" else self.markov
-            run = self._first_hit if self.collision == "first_hit" else self._product
-            out[name] = run(realtime, inputs, states, vehicles, owner, plans, list(egos), keep_frs)
+                out[name] = self._markov(MARKOV_STARTS[name], accels, states, vehicles, *pairs)
             self.seconds[name] += time.perf_counter() - start
             self.calls[name] += len(owner) if self.collision == "first_hit" else len(states)
         return out
+
+    def _predicted(self, prediction, index, states, vehicles, *pairs) -> tuple:
+        models = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i], prediction.rho[i])
+                  for i in index]
+        return self._run(self.realtime, models, states, vehicles, *pairs)
+
+    def _markov(self, start, accels, states, vehicles, *pairs) -> tuple:
+        starts = np.asarray(accels, dtype=float) if start == "measured" else np.zeros((len(states), 2))
+        return self._run(self.markov, list(starts), states, vehicles, *pairs)
+
+    def _run(self, realtime: RealtimePath, *args) -> tuple:
+        """P_k (P, K) and the marginals (or None) of the pairs on one real-time path (`inputs`: what
+        its `assess` takes first per vehicle, models or start accelerations)."""
+        return (self._first_hit if self.collision == "first_hit" else self._product)(realtime, *args)
 
     def _product(self, realtime, inputs, states, vehicles, owner, plans, egos, keep_frs) -> tuple:
         """P_k (P, K) and the marginals (or None) of the pairs from one FRS per vehicle: straight

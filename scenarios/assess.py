@@ -27,6 +27,7 @@ from scenarios.neighbours import Selection
 from scenarios.risk_loop import STEPS
 from warpfrs import Grid
 from warpfrs.collision import Vehicle, combine, half_extents
+from warpfrs.errors import InputError
 
 
 @dataclass
@@ -114,45 +115,95 @@ def make_runner(engine, names: tuple, collision: str, confidence=None) -> Approa
 def assess(selection: Selection, predictor, engine, names=("predicted", "markov"), collision: str = "product",
            keep_frs: bool = False, progress: bool = False, confidence=None, runner: Approaches = None) -> Assessment:
     """P_k and P_col of every neighbour-time of ``selection`` on ``engine`` for the approaches
-    ``names``; ``keep_frs`` keeps the predicted approach's position marginals (when it runs);
-    ``confidence`` (a ``predictor.confidence.Settings``) weights the predicted mixtures by each
-    neighbour's belief, kept over the assessment times (``scenarios.beliefs.online``). ``runner``: the
-    ``Approaches`` of ``names`` on ``engine`` with ``collision``, K = ``STEPS`` and the modes
-    ``confidence`` needs (``make_runner``), kept by a caller that assesses many egos; it is set to
-    this ego's box (default: built here)."""
+    ``names``: ``assess_egos`` of that one ego."""
+    return assess_egos([selection], predictor, engine, names, collision, keep_frs, progress, confidence, runner)[0]
+
+
+def assess_egos(selections: list, predictor, engine, names=("predicted", "markov"), collision: str = "product",
+                keep_frs: bool = False, progress: bool = False, confidence=None, runner: Approaches = None) -> list:
+    """An ``Assessment`` per ego of ``selections`` (egos of one carriageway) on ``engine`` for the
+    approaches ``names``: P_k and P_col of every neighbour-time.
+
+    A vehicle-time that neighbours several egos is predicted once and, in the product mode,
+    propagated once, then scored against each ego's plan with that ego's box
+    (``Approaches.assess_pairs``). ``keep_frs`` keeps the predicted approach's position marginals
+    (when it runs); ``confidence`` (a ``predictor.confidence.Settings``) weights the predicted
+    mixtures by each neighbour's belief, one per (ego, neighbour) kept over the ego's assessment
+    times (``scenarios.beliefs.online``), so that a vehicle-time is shared only among egos without
+    beliefs. ``runner``: the ``Approaches`` of ``names`` on ``engine`` with ``collision``, K =
+    ``STEPS`` and the modes ``confidence`` needs (``make_runner``), kept by a caller that assesses
+    many egos (default: built here)."""
     from tqdm import tqdm
 
-    scene, ego = selection.scene, selection.scene.tracks[selection.ego]
-    on = on_grid(engine.grid, selection.velocity)
-    rows = selection.rows[on]
-    tracks = [scene.tracks[k] for k in rows[:, 1]]
-    origin = np.array([t.position[i] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 2)
-    states = np.array([[0.0, 0.0, *t.velocity[i]] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 4)
-    accels = np.array([t.acceleration[i] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 2)
-    boxes = [Vehicle(t.length, t.width) for t in tracks]
-    ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
-    plan = ego.position[selection.ego_index[rows[:, 0], None] + ahead] - origin[:, None]   # (N, K, 2)
-    box = Vehicle(ego.length, ego.width)
-    runner = (runner or make_runner(engine, names, collision, confidence)).with_ego(box)
+    scene = selections[0].scene
+    if any(s.scene is not scene for s in selections):
+        raise InputError("selections: the egos of one call share one carriageway (scene)")
+    parts = [_ego_rows(s, engine.grid) for s in selections]
+    runner = (runner or make_runner(engine, names, collision, confidence)).with_ego(parts[0]["ego"])
+    # the pairs: (ego, row) of each ego's on-grid rows; each pair's vehicle-time, shared where allowed
+    ego_of = np.concatenate([np.full(len(p["rows"]), e) for e, p in enumerate(parts)]).astype(np.int64)
+    rows = np.concatenate([p["rows"] for p in parts]).reshape(-1, 3)
+    frame = np.array([scene.tracks[k].frame[i] for _, k, i in rows], dtype=np.int64)
+    keys = np.stack([ego_of if confidence is not None else np.zeros_like(ego_of), rows[:, 1], rows[:, 2]], axis=1)
+    keys = np.concatenate([frame[:, None], keys], axis=1).reshape(-1, 4)
+    unique, owner = np.unique(keys, axis=0, return_inverse=True)  # vehicle-times in time order
+    owner = owner.ravel()
+    vehicles = unique[:, 2:]                                     # (U, 2) track, index in its track
+    first = np.zeros(len(unique), dtype=np.int64)
+    first[owner[::-1]] = np.arange(len(owner))[::-1]             # a pair of each vehicle-time
+    states, accels = np.concatenate([p["states"] for p in parts]), np.concatenate([p["accels"] for p in parts])
+    boxes = [b for p in parts for b in p["boxes"]]
+    plans = np.concatenate([p["plan"] for p in parts]).reshape(-1, STEPS, 2)
+    egos = [parts[e]["ego"] for e in ego_of]
     tracker = beliefs.tracker(confidence)
     keep = keep_frs and "predicted" in names
     p_step = {name: np.zeros((len(rows), STEPS)) for name in names}
     frs = np.zeros((len(rows), STEPS + 1, engine.grid.x.n, engine.grid.y.n), np.float32) if keep else None
-    bar = tqdm(total=len(selection.times), desc="assessment times", unit="time", disable=not progress)
-    for part, done in time_chunks(rows[:, 0], len(selection.times), BATCH):
+    times = np.unique(unique[:, 0], return_inverse=True)[1].ravel() if len(unique) else np.zeros(0, np.int64)
+    bar = tqdm(total=len(np.unique(frame)), desc="assessment times", unit="time", disable=not progress)
+    for part, done in time_chunks(times, len(np.unique(frame)), BATCH):
         if part.stop > part.start:
-            prediction = predictor.predict(predictor_inputs(scene, rows[part])) if "predicted" in names else None
+            u = np.arange(part.start, part.stop)
+            at = [(0, int(k), int(i)) for k, i in vehicles[u]]
+            prediction = predictor.predict(predictor_inputs(scene, np.array(at))) if "predicted" in names else None
             if tracker is not None and prediction is not None:
-                prediction = beliefs.online(tracker, scene, predictor, rows[part], prediction)
-            scored = runner.assess(prediction, np.arange(part.stop - part.start), states[part], accels[part],
-                                   plan[part, None], boxes[part], keep_frs=keep)
+                prediction = beliefs.online(tracker, scene, predictor, np.array(at), prediction,
+                                            [tuple(key) for key in unique[u, 1:3]])
+            pairs = np.flatnonzero((owner >= part.start) & (owner < part.stop))
+            lead = first[u]
+            scored = runner.assess_pairs(prediction, np.arange(len(u)), states[lead], accels[lead],
+                                         [boxes[p] for p in lead], owner[pairs] - part.start, plans[pairs],
+                                         [egos[p] for p in pairs], keep_frs=keep)
             for name, (p, marginals) in scored.items():
-                p_step[name][part] = p[:, 0]
+                p_step[name][pairs] = p
                 if keep and name == "predicted":
-                    frs[part] = marginals
+                    frs[pairs] = marginals
         bar.update(done)
     bar.close()
-    overlap, observed = outcomes(selection, rows)
-    return Assessment(selection, tuple(names), collision, engine.grid, engine.device, rows, p_step,
-                      {name: np.clip(combine(p, collision), 0.0, 1.0) for name, p in p_step.items()},
-                      overlap, observed, origin, plan, int((~on).sum()), frs)
+    out = []
+    for e, (selection, p) in enumerate(zip(selections, parts)):
+        mine = np.flatnonzero(ego_of == e)  # (in the order of its rows)
+        overlap, observed = outcomes(selection, p["rows"])
+        out.append(Assessment(selection, tuple(names), collision, engine.grid, engine.device, p["rows"],
+                              {name: v[mine] for name, v in p_step.items()},
+                              {name: np.clip(combine(v[mine], collision), 0.0, 1.0) for name, v in p_step.items()},
+                              overlap, observed, p["origin"], p["plan"], p["skipped"],
+                              None if frs is None else frs[mine]))
+    return out
+
+
+def _ego_rows(selection: Selection, grid: Grid) -> dict:
+    """What the assessment needs of one ego's neighbour-times on ``grid``: the rows whose velocity is
+    on it, each neighbour's origin (its position at t), grid-frame state, measured acceleration and
+    box, the ego's plan in that frame and its box, and how many rows were skipped."""
+    scene, ego = selection.scene, selection.scene.tracks[selection.ego]
+    on = on_grid(grid, selection.velocity)
+    rows = selection.rows[on]
+    tracks = [scene.tracks[k] for k in rows[:, 1]]
+    origin = np.array([t.position[i] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 2)
+    ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
+    return {"rows": rows, "origin": origin, "skipped": int((~on).sum()),
+            "states": np.array([[0.0, 0.0, *t.velocity[i]] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 4),
+            "accels": np.array([t.acceleration[i] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 2),
+            "boxes": [Vehicle(t.length, t.width) for t in tracks], "ego": Vehicle(ego.length, ego.width),
+            "plan": ego.position[selection.ego_index[rows[:, 0], None] + ahead] - origin[:, None]}  # (N, K, 2)

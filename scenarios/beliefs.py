@@ -63,12 +63,12 @@ def tracker(confidence):
     return Tracker(confidence)
 
 
-def online(tracker, scene, predictor, rows, prediction):
+def online(tracker, scene, predictor, rows, prediction, keys=None):
     """The belief-weighted `prediction` of the neighbour-times `rows` ((time number, track, index),
-    in time order) of one carriageway `scene`, each track a key of `tracker`: a track seen for the
-    first time is warmed up on its recorded past first."""
+    in time order) of one carriageway `scene`, each under its key of `tracker` (`keys`, default its
+    track): a key seen for the first time is warmed up on its vehicle's recorded past first."""
     vehicles = [(0, int(k), int(i)) for _, k, i in rows]
-    keys = [k for _, k, _ in vehicles]
+    keys = [k for _, k, _ in vehicles] if keys is None else list(keys)
     fresh = {}
     for key, vehicle in zip(keys, vehicles):
         if key not in tracker.beliefs:

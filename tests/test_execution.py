@@ -13,7 +13,7 @@ from cli_run import run_cli
 from fake_predictor import RecordingPredictor
 from test_sweep_twins import tiny_sweep
 
-from scenarios import calibration, execution
+from scenarios import assess_units, calibration, execution
 from scenarios import cluster as dask_clients
 from scenarios.execution import Options, Recipe, Unit
 from scenarios.risk_loop import Models
@@ -156,9 +156,11 @@ def test_failing_units_are_reported_by_key_and_the_rest_completes(tmp_path, caps
 
 
 @needs_dask
-def test_assess_on_two_workers_and_resumed(cluster, tmp_path, capsys):
-    """`warpfrs assess --ego all` with the shipped predictor: serial, on the cluster into --out, and
-    resumed after one unit file was deleted: the same JSON, and only the missing unit ran."""
+def test_assess_on_two_workers_and_resumed(cluster, tmp_path, capsys, monkeypatch):
+    """`warpfrs assess --ego all` with the shipped predictor, two egos to a unit: serial, on the
+    cluster into --out, and resumed after one unit file was deleted: the same JSON, and only the
+    missing unit ran."""
+    monkeypatch.setattr(assess_units, "EGOS_PER_UNIT", 2)
     grid = tmp_path / "grid.json"
     grid.write_text(json.dumps(GRID.as_dict()))
     out = tmp_path / "units"
@@ -170,16 +172,19 @@ def test_assess_on_two_workers_and_resumed(cluster, tmp_path, capsys):
     assert sorted(r["ego"] for r in serial["assessments"]) == [1, 2, 3, 4, 5]
     assert serial["summary"]["neighbour_times"] > 0
     files = sorted(out.iterdir())
-    assert [f.name for f in files] == [f"rec01_ego{i}.json" for i in range(1, 6)]
-    kept = {f: f.stat().st_mtime_ns for f in files if f.name != "rec01_ego3.json"}
-    (out / "rec01_ego3.json").unlink()
+    names = [f.name for f in files]
+    assert len(names) == 3 and sum(name.endswith("_2egos.json") for name in names) == 2, names
+    middle = out / names[1]
+    kept = {f: f.stat().st_mtime_ns for f in files if f != middle}
+    middle.unlink()
     capsys.readouterr()
     assert main(base + ["--out", str(out), "--resume", "--json", str(tmp_path / "resumed.json")]) == 0
-    assert "warpfrs: 1 of 5 units to run, 4 finished in" in capsys.readouterr().err
+    assert "warpfrs: 1 of 3 units to run, 2 finished in" in capsys.readouterr().err
     assert json.loads((tmp_path / "resumed.json").read_text()) == serial
-    assert {f: f.stat().st_mtime_ns for f in kept} == kept and (out / "rec01_ego3.json").exists()
-    one = json.loads((out / "rec01_ego1.json").read_text())
-    assert one["key"] == "rec01_ego1" and one["result"] == next(r for r in serial["assessments"] if r["ego"] == 1)
+    assert {f: f.stat().st_mtime_ns for f in kept} == kept and middle.exists()
+    one = json.loads(middle.read_text())
+    assert one["key"] == middle.stem and one["result"]["egos"] == [
+        r for r in serial["assessments"] if r["ego"] in [e["ego"] for e in one["result"]["egos"]]]
 
 
 def test_sweep_summary_comes_from_the_unit_files(tmp_path, capsys):

@@ -35,8 +35,9 @@ def register(sub, command: str, help: str) -> None:
                    help="folders of highD-format recordings (recording ids unique across them)")
     a.add_argument("--ego", required=True, nargs="+", metavar="ID",
                    help="the egos' vehicle ids, each REC:ID (recording id, vehicle id) when several recordings "
-                        "have that id; or all: every vehicle with an assessment time. Each (recording, ego) is "
-                        "a unit; --plot and --rerun need a single one")
+                        "have that id; or all: every vehicle with an assessment time. A unit holds up to "
+                        f"{assess_units.EGOS_PER_UNIT} egos of one carriageway, which share their neighbours' "
+                        "predictions and FRS; --plot and --rerun need a single ego")
     a.add_argument("--from", dest="start", type=float, default=-np.inf, metavar="T",
                    help="first assessment time, s of the recording (frame / frame rate; default: the first)")
     a.add_argument("--to", dest="stop", type=float, default=np.inf, metavar="T",
@@ -49,8 +50,8 @@ def register(sub, command: str, help: str) -> None:
 
 
 def run(args) -> int:
-    """The risk loop over the neighbours of recorded egos, a unit of ``scenarios.execution`` per
-    (recording, ego); a figure or Rerun recording of one, drawn here."""
+    """The risk loop over the neighbours of recorded egos, in units of ``scenarios.execution``
+    (``assess_units``); a figure or Rerun recording of one ego, drawn here."""
     check_outputs(args)
     if args.start > args.stop:
         raise InputError(f"--from: {args.start:g} s is after --to {args.stop:g} s")
@@ -76,15 +77,15 @@ def run(args) -> int:
     report = execution.Report({})
     result = None
     if drawn:
-        result = assess_units.evaluate(*units[0].args, keep_frs=bool(args.rerun), progress=True)
+        result = assess_units.evaluate(*units[0].args, keep_frs=bool(args.rerun), progress=True)[0]
         records = [assess_record.record(result)]
     else:
         config = {"command": "assess", "folders": folders, "from": args.start, "to": args.stop,
                   "approaches": approaches, "collision": args.collision, "grid": grid.as_dict(),
                   "predictor": recipes.predictor, "confidence": beliefs and beliefs.as_dict()}
         report = execution.run(units, config, options, "egos", inputs=run_inputs(folders, recipes))
-        records = list(report.results.values())
-    output = _print_output(records, single=len(units) == 1)
+        records = [r for result in report.results.values() for r in result["egos"]]
+    output = _print_output(records, single=len(chosen) == 1)
 
     def recording(path):
         from scenarios.rerun_assess import write_assessment
