@@ -85,14 +85,12 @@ def outcomes(selection: Selection, rows: np.ndarray) -> tuple:
     whether the neighbour's 2 s future is recorded (overlap False where it is not)."""
     scene, ego = selection.scene, selection.scene.tracks[selection.ego]
     span = np.arange(1, STEPS * FUTURE_EVERY * frames_per_step(scene.recording) + 1)
-    overlap, observed = np.zeros(len(rows), dtype=bool), np.zeros(len(rows), dtype=bool)
-    for r, (n, k, _) in enumerate(rows):
-        i = selection.ego_index[n]
-        path = scene.positions(np.array([k]), ego.frame[i] + span)[0]                  # (F, 2) m, NaN: unseen
-        gap = np.abs(path - ego.position[i + span])
-        half = half_extents(Vehicle(scene.tracks[k].length, scene.tracks[k].width), Vehicle(ego.length, ego.width))
-        observed[r] = np.isfinite(path).all()
-        overlap[r] = observed[r] and bool(np.any((gap[:, 0] < half[0]) & (gap[:, 1] < half[1])))
+    i = selection.ego_index[rows[:, 0]][:, None] + span                              # (N, F) the ego's indices
+    path = scene.positions(rows[:, 1], ego.frame[i]).reshape(len(rows), len(span), 2)  # (N, F, 2) m, NaN: unseen
+    gap = np.abs(path - ego.position[i])
+    half = np.array([half_extents(scene.tracks[k], ego) for k in rows[:, 1]]).reshape(-1, 2)  # (tracks are boxes)
+    observed = np.isfinite(path).all(axis=(1, 2))
+    overlap = observed & np.any((gap[..., 0] < half[:, :1]) & (gap[..., 1] < half[:, 1:]), axis=1)
     return overlap, observed
 
 

@@ -66,8 +66,9 @@ class Scene:
         return owners[near]
 
     def positions(self, tracks: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        """(len(tracks), len(frames), 2) m positions, NaN where a track has no such frame."""
-        offset = frames[None, :] - self.first_frame[tracks, None]
+        """(len(tracks), F, 2) m positions at `frames`, (F,) for every track or (len(tracks), F) one
+        row per track; NaN where a track has no such frame."""
+        offset = (frames if np.ndim(frames) == 2 else np.asarray(frames)[None, :]) - self.first_frame[tracks, None]
         ok = (offset >= 0) & (offset < self.length[tracks, None])
         rows = self.start[tracks, None] + np.where(ok, offset, 0)
         return np.where(ok[..., None], self.position[rows], np.nan)
