@@ -187,8 +187,9 @@ class Approaches:
         return out
 
     def _predicted(self, prediction, index, states, vehicles, *pairs) -> tuple:
-        models = [PredictedModel(prediction.weights[i], prediction.mean[i], prediction.std[i], prediction.rho[i])
-                  for i in index]
+        index = np.asarray(index, dtype=np.int64)
+        models = PredictedModel.many(prediction.weights[index], prediction.mean[index], prediction.std[index],
+                                     prediction.rho[index])
         return self._run(self.realtime, models, states, vehicles, *pairs)
 
     def _markov(self, start, accels, states, vehicles, *pairs) -> tuple:

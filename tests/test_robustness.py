@@ -374,3 +374,23 @@ def test_too_many_vehicle_times_says_how_many_there_are():
                    "vehicle-times asked, the recordings hold")
     held = [int(word) for word in line.split("hold ")[1].split() if word.isdigit()]
     assert sum(held[:2]) > 16 and held[2:] == [2000, 3000], line
+
+
+def test_models_of_a_batch_are_checked_at_once(rng):
+    """`PredictedModel.many`: the same models as one at a time, and a bad row named by its vehicle."""
+    import random_cases
+
+    models = [random_cases.random_model(rng, 4, 3) for _ in range(5)]
+    stacked = {k: np.stack([getattr(m, k) for m in models]) for k in ("weights", "mean", "std", "rho")}
+    for one, many in zip(models, PredictedModel.many(**stacked)):
+        for k in stacked:
+            np.testing.assert_array_equal(getattr(many, k), getattr(one, k))
+    stacked["weights"][3, 2] *= 1.01
+    with pytest.raises(InputError, match="models.weights: vehicle 3, step 2 sums to"):
+        PredictedModel.many(**stacked)
+    stacked["weights"][3, 2] /= 1.01
+    stacked["rho"][1, 0, 0] = 1.0
+    with pytest.raises(InputError, match=r"models.rho: \|rho\| must be < 1"):
+        PredictedModel.many(**stacked)
+    with pytest.raises(InputError, match="models.std: expected shape 5 x 4 x 3 x 2"):
+        PredictedModel.many(stacked["weights"], stacked["mean"], stacked["std"][:, :2], stacked["rho"])

@@ -71,23 +71,22 @@ class PredictedModel(BoxModel):
     rho: np.ndarray
 
     def __post_init__(self):
-        weights = numbers(self.weights, "model.weights", (None, None))
-        steps, modes = weights.shape
-        mean = numbers(self.mean, "model.mean", (steps, modes, 2))
-        std = numbers(self.std, "model.std", (steps, modes, 2))
-        rho = numbers(self.rho, "model.rho", (steps, modes))
-        if np.any(weights < 0):
-            raise InputError("model.weights: must not be negative")
-        sums = weights.sum(axis=1)
-        if np.any(np.abs(sums - 1) > 1e-6):
-            k = int(np.argmax(np.abs(sums - 1)))
-            raise InputError(f"model.weights: step {k} sums to {sums[k]:.9g}, not 1 (within 1e-6)")
-        if np.any(std <= 0):
-            raise InputError("model.std: must be > 0")
-        if np.any(np.abs(rho) >= 1):
-            raise InputError("model.rho: |rho| must be < 1")
-        for name, arr in (("weights", weights), ("mean", mean), ("std", std), ("rho", rho)):
+        for name, arr in zip(("weights", "mean", "std", "rho"),
+                             checked_mixture(self.weights, self.mean, self.std, self.rho, "model", 0)):
             object.__setattr__(self, name, arr)
+
+    @classmethod
+    def many(cls, weights, mean, std, rho) -> list:
+        """The models of B vehicles from stacked arrays (B, K, M), (B, K, M, 2) twice and (B, K, M),
+        checked at once (a batch of predictions, one vehicle a row)."""
+        arrays = checked_mixture(weights, mean, std, rho, "models", 1)
+        out = []
+        for b in range(len(arrays[0])):
+            model = object.__new__(cls)  # (checked above: the rows need no check of their own)
+            for name, arr in zip(("weights", "mean", "std", "rho"), arrays):
+                object.__setattr__(model, name, arr[b])
+            out.append(model)
+        return out
 
     @classmethod
     def parse(cls, value: dict) -> "PredictedModel":
@@ -115,3 +114,27 @@ class PredictedModel(BoxModel):
                   for name in ("weights", "mean", "std", "rho")]
         BoxIntegrals(inputs, self.steps, self.weights.shape[1], device).launch(*arrays, q)
         return q
+
+
+def checked_mixture(weights, mean, std, rho, key: str, batch: int) -> tuple:
+    """(weights, mean, std, rho) as float64 arrays with `batch` (0 or 1) leading vehicle axes,
+    weights (..., K, M) >= 0 summing to 1 per step (within 1e-6), mean and std (..., K, M, 2),
+    std > 0, rho (..., K, M) with |rho| < 1; or InputError under `key`."""
+    lead = (None,) * batch
+    weights = numbers(weights, f"{key}.weights", lead + (None, None))
+    mean = numbers(mean, f"{key}.mean", weights.shape + (2,))
+    std = numbers(std, f"{key}.std", weights.shape + (2,))
+    rho = numbers(rho, f"{key}.rho", weights.shape)
+    if np.any(weights < 0):
+        raise InputError(f"{key}.weights: must not be negative")
+    gap = np.abs(weights.sum(axis=-1) - 1)
+    if np.any(gap > 1e-6):
+        where = np.unravel_index(int(np.argmax(gap)), gap.shape)
+        at = f"vehicle {where[0]}, " if batch else ""
+        raise InputError(f"{key}.weights: {at}step {where[-1]} sums to {weights.sum(axis=-1)[where]:.9g}, "
+                         "not 1 (within 1e-6)")
+    if np.any(std <= 0):
+        raise InputError(f"{key}.std: must be > 0")
+    if np.any(np.abs(rho) >= 1):
+        raise InputError(f"{key}.rho: |rho| must be < 1")
+    return weights, mean, std, rho
