@@ -3,10 +3,11 @@
 - Per neighbour-time: predictor inputs built as its training sample's (``build_features`` on its
   5 Hz history and those of the carriageway's other vehicles), the FRS from its recorded velocity
   at t in its grid frame (anchored at its centre at t, road-aligned: state (0, 0, vx, vy)), the
-  ego's plan in that frame, each box its recorded length and width. The neighbour-times of
-  consecutive times go through the predictor and ``Approaches.assess`` together, about ``BATCH``
-  at a time (the predicted approach on the batched real-time path). A neighbour whose velocity at
-  t is off the grid is skipped and counted.
+  ego's plan in that frame, each box its recorded length and width. The vehicle-times of
+  consecutive times go through the predictor and ``Approaches.assess_pairs`` together, about
+  ``CHUNK`` at a time (the real-time paths take ``BATCH`` a call); a vehicle-time that neighbours
+  several egos of the call is one vehicle of it, scored against each. A neighbour whose velocity
+  at t is off the grid is skipped and counted.
 - Outcome: whether the two boxes overlap (``warpfrs.collision``'s rule) at a recorded frame in
   (t, t + 2 s]; unknown when the neighbour's 2 s future is not all recorded.
 
@@ -28,6 +29,8 @@ from scenarios.risk_loop import STEPS
 from warpfrs import Grid
 from warpfrs.collision import Vehicle, combine, half_extents
 from warpfrs.errors import InputError
+
+CHUNK = 4 * BATCH  # vehicle-times per predictor call (fewer, larger calls; the FRS still BATCH a call)
 
 
 @dataclass
@@ -159,7 +162,7 @@ def assess_egos(selections: list, predictor, engine, names=("predicted", "markov
     frs = np.zeros((len(rows), STEPS + 1, engine.grid.x.n, engine.grid.y.n), np.float32) if keep else None
     times = np.unique(unique[:, 0], return_inverse=True)[1].ravel() if len(unique) else np.zeros(0, np.int64)
     bar = tqdm(total=len(np.unique(frame)), desc="assessment times", unit="time", disable=not progress)
-    for part, done in time_chunks(times, len(np.unique(frame)), BATCH):
+    for part, done in time_chunks(times, len(np.unique(frame)), CHUNK):
         if part.stop > part.start:
             u = np.arange(part.start, part.stop)
             at = [(0, int(k), int(i)) for k, i in vehicles[u]]
