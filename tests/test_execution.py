@@ -13,7 +13,7 @@ from cli_run import run_cli
 from fake_predictor import RecordingPredictor
 from test_sweep_twins import tiny_sweep
 
-from scenarios import assess_units, calibration, execution
+from scenarios import assess_units, calibration, execution, unit_files
 from scenarios import cluster as dask_clients
 from scenarios.execution import Options, Recipe, Unit
 from scenarios.risk_loop import Models
@@ -185,6 +185,13 @@ def test_assess_on_two_workers_and_resumed(cluster, tmp_path, capsys, monkeypatc
     one = json.loads(middle.read_text())
     assert one["key"] == middle.stem and one["result"]["egos"] == [
         r for r in serial["assessments"] if r["ego"] in [e["ego"] for e in one["result"]["egos"]]]
+    # a one-ego unit's file as an earlier version wrote it (the record itself) is refused, named
+    alone = next(f for f in files if not f.name.endswith("_2egos.json"))
+    stored = json.loads(alone.read_text())
+    unit_files.write(str(out), stored["key"], stored["fingerprint"], stored["result"]["egos"][0])
+    assert main(base + ["--out", str(out), "--resume"]) == 2
+    assert f"{alone} holds no result of unit {alone.stem} (expected a record per ego under 'egos')" in \
+        capsys.readouterr().err
 
 
 def test_sweep_summary_comes_from_the_unit_files(tmp_path, capsys):
