@@ -271,15 +271,19 @@ def guard_figure(path: str, systems: dict, title: str):
         y = [r["crashes_per_100"] for r in shown]
         curve.plot(x, y, GUARD_STYLES[name], color=GUARD_COLOURS[name], ms=6 if name != "none" else 12,
                    label=GUARD_LABELS[name])
+        labels = {}   # thresholds whose points nearly coincide (within 2 % of the x range) share one label
         for xi, yi, r in zip(x, y, shown):
             if r["threshold"] is not None:
-                curve.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points", xytext=(5, 3), fontsize=7,
-                               color=GUARD_COLOURS[name])
+                labels.setdefault((round(xi / (0.02 * (top or 1.0))), yi), (xi, []))[1].append(f"{r['threshold']:g}")
+        for (_, yi), (xi, names) in labels.items():
+            curve.annotate(", ".join(names), (xi, yi), textcoords="offset points", xytext=(5, 3), fontsize=7,
+                           color=GUARD_COLOURS[name])
         for r in sorted(rows, key=lambda r: r["threshold"] if r["threshold"] is not None else 0):
             bars.bar(position, r["crashes_per_100"], color=GUARD_COLOURS[name], width=0.8)
             fi = r["false_interventions_per_100km"]
-            bars.annotate("" if fi is None else f"{fi:.3g}", (position, r["crashes_per_100"]),
-                          textcoords="offset points", xytext=(0, 2), ha="center", fontsize=7)
+            text = "" if fi is None else f"{fi:,.0f}" if fi >= 100 else f"{fi:.3g}"
+            bars.annotate(text, (position, r["crashes_per_100"]), textcoords="offset points", xytext=(0, 2),
+                          ha="center", fontsize=7, rotation=90 if len(text) > 3 else 0)
             unit = " s" if name == "ttc" else ""
             ticks.append((position, "none" if r["threshold"] is None else f"{name} {r['threshold']:g}{unit}"))
             position += 1
