@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script:
 
 # stage -> (module, attribute path) of the functions charged to it
 STAGES = {
-    "features": [("predictor.data.samples", "features_at"), ("predictor.data.samples", "sample_arrays"),
+    "features": [("predictor.data.samples", "features_many"), ("predictor.data.samples", "sample_arrays"),
                  ("scenarios.risk_loop", "features")],
     "predictor": [("predictor.api", "Predictor.predict")],
     "confidence tracker": [("predictor.confidence", "Tracker.step"), ("scenarios.beliefs", "warm_up")],

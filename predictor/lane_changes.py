@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from predictor.constants import FUTURE_EVERY, HISTORY, HORIZON, LEFT, MANEUVERS, RIGHT
-from predictor.data.samples import Scene, candidates, features_at, frames_per_step, vehicle_split
+from predictor.data.samples import Scene, candidates, features_many, frames_per_step, vehicle_split
 from predictor.models.inputs import Batch
 
 THRESHOLD = 0.5  # P(direction | X) from which a lane change counts as predicted
@@ -73,8 +73,7 @@ def lane_changes(scene: Scene):
 def inputs_at(scene: Scene, k: int, index: np.ndarray) -> dict:
     """Predictor inputs (arrays named as in samples.npz, no targets) of track k at the indices `index`,
     each with its full 2-s history, built as the training samples are."""
-    rows = [features_at(scene, k, i) for i in index]
-    return {name: np.stack([r[name] for r in rows]) for name in rows[0]}
+    return features_many(scene, np.full(len(index), k), index)
 
 
 @torch.no_grad()

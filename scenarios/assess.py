@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from predictor.constants import FUTURE_EVERY
-from predictor.data.samples import Scene, features_at, frames_per_step
+from predictor.data.samples import Scene, features_many, frames_per_step
 from scenarios import beliefs
 from scenarios.approaches import BATCH, Approaches, modes
 from scenarios.grids import on_grid
@@ -79,8 +79,7 @@ def predictor_inputs(scene: Scene, rows: np.ndarray) -> dict:
     """Stacked predictor inputs of the neighbour-times ``rows`` (N, 3), each built with the arguments
     ``samples.sample_arrays`` gives ``build_features`` for a training sample (which also needs its
     future)."""
-    built = [features_at(scene, k, i) for _, k, i in rows]
-    return {name: np.stack([b[name] for b in built]) for name in built[0]}
+    return features_many(scene, rows[:, 1], rows[:, 2])
 
 
 def outcomes(selection: Selection, rows: np.ndarray) -> tuple:

@@ -11,13 +11,19 @@ fresh belief each); the assessment loop keeps one tracker over its times (`onlin
 import numpy as np
 
 from predictor.constants import FUTURE_EVERY, HISTORY, HORIZON
-from predictor.data.samples import features_at, frames_per_step
+from predictor.data.samples import features_many, frames_per_step
 
 
 def inputs_at(scenes, vehicles) -> dict:
-    """Stacked predictor inputs of the vehicle-times `vehicles` ((scene, track, index) each)."""
-    built = [features_at(scenes[s], k, i) for s, k, i in vehicles]
-    return {name: np.stack([b[name] for b in built]) for name in built[0]}
+    """Stacked predictor inputs of the vehicle-times `vehicles` ((scene, track, index) each), in
+    their order (`features_many` per scene)."""
+    vehicles = np.asarray(vehicles, dtype=np.int64).reshape(-1, 3)
+    out = {}
+    for s in dict.fromkeys(vehicles[:, 0].tolist()):
+        mine = np.flatnonzero(vehicles[:, 0] == s)
+        for name, value in features_many(scenes[s], vehicles[mine, 1], vehicles[mine, 2]).items():
+            out.setdefault(name, np.zeros((len(vehicles),) + value.shape[1:], value.dtype))[mine] = value
+    return out
 
 
 def past_times(scene, index: int) -> list:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from predictor.constants import DT, HISTORY, HORIZON, STEP
-from predictor.data.features import build_features
+from predictor.data.features import build_many
 from scenarios import execution
 from scenarios.alarm import THRESHOLD, alarms, first_alarm  # noqa: F401  (THRESHOLD: read here by rerun_log)
 from scenarios.approaches import Approaches, modes
@@ -77,13 +77,12 @@ class Models:
 def features(event, times) -> dict:
     """Stacked predictor inputs (arrays with a leading axis over ``times``) of ``event``'s other car,
     the ego being its one neighbour."""
-    rows = []
-    for t in times:
-        when = t + HISTORY_OFFSETS
-        other, ego = event.other(when), event.ego(when)
-        rows.append(build_features(other.position, other.velocity, other.acceleration,
-                                   ego.position[None], event.bounds))
-    return {name: np.stack([r[name] for r in rows]) for name in rows[0]}
+    when = np.asarray(times, dtype=float)[:, None] + HISTORY_OFFSETS       # (T, 11)
+    other, ego = event.other(when.ravel()), event.ego(when.ravel())
+    shape = when.shape + (2,)
+    return build_many(other.position.reshape(shape), other.velocity.reshape(shape),
+                      other.acceleration.reshape(shape), ego.position.reshape(shape), np.arange(len(when)),
+                      event.bounds)
 
 
 def ego_plan(event, t: float) -> np.ndarray:

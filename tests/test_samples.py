@@ -140,3 +140,54 @@ def test_cli_extract(tmp_path, capsys):
     assert "wrote 24 samples" in capsys.readouterr().out
     with np.load(out) as z:
         assert np.bincount(z["label"]).tolist() == [8, 8, 8]
+
+
+def one_at_a_time(hist_pos, nbr_hist, bounds):
+    """The neighbour grid of one vehicle-time by the rule of `predictor.data.features`, neighbour by
+    neighbour: each in its cell by its position and lane at t, the one nearest the cell's centre
+    staying (the first of equals). The reference of `build_many`."""
+    here = hist_pos[-1]
+    lane = int(np.clip(np.searchsorted(bounds, here[1], side="right") - 1, 0, len(bounds) - 2))
+    nbrs, mask, valid = np.zeros((13, 3, 11, 2)), np.zeros((13, 3), bool), np.zeros((13, 3, 11), bool)
+    best = {}
+    for other in nbr_hist:
+        if not np.isfinite(other[-1]).all():
+            continue
+        rel = other - here
+        row = int(np.rint(rel[-1, 0] / 4.572)) + 6
+        other_lane = int(np.clip(np.searchsorted(bounds, other[-1, 1], side="right") - 1, 0, len(bounds) - 2))
+        col = 1 - (other_lane - lane)
+        if 0 <= row < 13 and 0 <= col < 3 and (row, col) != (6, 1):
+            off = abs(rel[-1, 0] - (row - 6) * 4.572)
+            if (row, col) not in best or off < best[(row, col)][0]:
+                best[(row, col)] = (off, rel)
+    for (row, col), (_, rel) in best.items():
+        ok = np.isfinite(rel).all(axis=1)
+        mask[row, col], valid[row, col] = True, ok
+        nbrs[row, col][ok] = rel[ok]
+    return nbrs, mask, valid
+
+
+def test_many_vehicle_times_at_once_equal_one_at_a_time(rng):
+    """`build_many` over random vehicle-times with random neighbours (missing histories, several in
+    one cell, some beyond the grid) against the neighbour-by-neighbour reference."""
+    from predictor.data.features import build_many
+
+    bounds = np.array([0.0, 3.6, 7.4, 11.0, 14.8])
+    n = 40
+    t = np.arange(11) * 0.2 - 2.0
+    speed = rng.uniform(20, 35, n)
+    hist = np.stack([speed[:, None] * t + rng.uniform(0, 500, (n, 1)),
+                     np.repeat(rng.uniform(0.2, 14.6, (n, 1)), 11, axis=1)], axis=-1)           # (N, 11, 2)
+    owner = np.sort(rng.integers(0, n, 400))
+    nbr = hist[owner] + np.stack([rng.uniform(-35, 35, (400, 1)), rng.uniform(-8, 8, (400, 1))], axis=-1)
+    nbr += rng.normal(0, 0.3, nbr.shape)
+    nbr[rng.random((400, 11)) < 0.1] = np.nan                                                 # unobserved points
+    many = build_many(hist, hist * 0 + 1.0, hist * 0, nbr, owner, bounds)
+    assert many["nbrs_mask"].sum() > 100 and (many["nbrs_mask"].sum(axis=(1, 2)) > 1).any()
+    for b in range(n):
+        nbrs, mask, valid = one_at_a_time(hist[b], nbr[owner == b], bounds)
+        np.testing.assert_array_equal(many["nbrs_mask"][b], mask)
+        np.testing.assert_array_equal(many["nbrs_valid"][b], valid)
+        np.testing.assert_allclose(many["nbrs"][b], nbrs, atol=1e-5)
+    np.testing.assert_allclose(many["hist"], hist - hist[:, -1:], atol=1e-4)

@@ -35,7 +35,7 @@ OWN_COL = 1
 
 
 def build_features(hist_pos, hist_vel, hist_acc, nbr_hist, bounds) -> dict:
-    """Model inputs of one vehicle at time t.
+    """Model inputs of one vehicle at time t (`build_many` of that one).
 
     Args:
         hist_pos: (11, 2) m, the vehicle's road-frame centre positions at t - 2.0 .. t.
@@ -48,42 +48,69 @@ def build_features(hist_pos, hist_vel, hist_acc, nbr_hist, bounds) -> dict:
         A dict of the arrays described in the module docstring (float32 / bool).
     """
     hist_pos = np.asarray(hist_pos, dtype=np.float64)
-    nbr_hist = np.asarray(nbr_hist, dtype=np.float64).reshape(-1, HISTORY, 2)
-    bounds = np.asarray(bounds, dtype=np.float64)
     assert hist_pos.shape == (HISTORY, 2), hist_pos.shape
-    here = hist_pos[-1]
-    lanes = len(bounds) - 1
-    lane = lane_of(here[1], bounds)
-    half = (bounds[lane + 1] - bounds[lane]) / 2
-    dev = (here[1] - (bounds[lane] + half)) / half
+    nbr_hist = np.asarray(nbr_hist, dtype=np.float64).reshape(-1, HISTORY, 2)
+    many = build_many(hist_pos[None], np.asarray(hist_vel)[None], np.asarray(hist_acc)[None], nbr_hist,
+                      np.zeros(len(nbr_hist), dtype=np.int64), bounds)
+    one = {name: value[0] for name, value in many.items()}
+    one["can_left"], one["can_right"] = bool(one["can_left"]), bool(one["can_right"])
+    return one
 
-    nbrs = np.zeros((GRID_ROWS, GRID_COLS, HISTORY, 2), dtype=np.float32)
-    valid = np.zeros((GRID_ROWS, GRID_COLS, HISTORY), dtype=bool)
-    mask = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
+
+def build_many(hist_pos, hist_vel, hist_acc, nbr_hist, owner, bounds) -> dict:
+    """Model inputs of N vehicle-times at once, each as `build_features` builds it.
+
+    Args:
+        hist_pos, hist_vel, hist_acc: (N, 11, 2) each vehicle-time's history (`build_features`).
+        nbr_hist: (P, 11, 2) m, the other vehicles' positions, all vehicle-times' together;
+            owner: (P,) the vehicle-time each belongs to (its neighbours in their order).
+        bounds: (L + 1,) m, the carriageway's lane markings.
+
+    Returns:
+        The arrays of the module docstring with a leading N axis.
+    """
+    hist_pos = np.asarray(hist_pos, dtype=np.float64)
+    nbr_hist = np.asarray(nbr_hist, dtype=np.float64).reshape(-1, HISTORY, 2)
+    owner, bounds = np.asarray(owner, dtype=np.int64), np.asarray(bounds, dtype=np.float64)
+    n = len(hist_pos)
+    here = hist_pos[:, -1]                                          # (N, 2)
+    lanes = len(bounds) - 1
+    lane = lane_of(here[:, 1], bounds)
+    half = (bounds[lane + 1] - bounds[lane]) / 2
+    dev = (here[:, 1] - (bounds[lane] + half)) / half
+
+    nbrs = np.zeros((n, GRID_ROWS, GRID_COLS, HISTORY, 2), dtype=np.float32)
+    valid = np.zeros((n, GRID_ROWS, GRID_COLS, HISTORY), dtype=bool)
+    mask = np.zeros((n, GRID_ROWS, GRID_COLS), dtype=bool)
     now = nbr_hist[:, -1]
     seen = np.isfinite(now).all(axis=1)
-    rel = nbr_hist[seen] - here                                   # (M', 11, 2)
+    who = owner[seen]
+    rel = nbr_hist[seen] - here[who, None]                          # (P', 11, 2)
     dx = rel[:, -1, 0]
     row = np.rint(dx / CELL).astype(np.int64) + CENTRE_ROW
-    col = OWN_COL - (lane_of(now[seen, 1], bounds) - lane)          # left lane (+1) -> column 0
+    col = OWN_COL - (lane_of(now[seen, 1], bounds) - lane[who])     # left lane (+1) -> column 0
     inside = (row >= 0) & (row < GRID_ROWS) & (col >= 0) & (col < GRID_COLS)
     inside &= ~((row == CENTRE_ROW) & (col == OWN_COL))
     off_centre = np.abs(dx - (row - CENTRE_ROW) * CELL)
-    for m in np.flatnonzero(inside)[np.argsort(off_centre[inside], kind="stable")]:
-        r, c = row[m], col[m]
-        if mask[r, c]:
-            continue
-        mask[r, c] = True
-        ok = np.isfinite(rel[m]).all(axis=1)
-        valid[r, c] = ok
-        nbrs[r, c][ok] = rel[m][ok]
+    # per (vehicle-time, cell) the neighbour nearest the cell's centre, the first of equals
+    m = np.flatnonzero(inside)
+    cell = row * GRID_COLS + col
+    m = m[np.lexsort((m, off_centre[m], cell[m], who[m]))]
+    first = np.ones(len(m), dtype=bool)
+    first[1:] = (who[m][1:] != who[m][:-1]) | (cell[m][1:] != cell[m][:-1])
+    m = m[first]
+    b, r, c = who[m], row[m], col[m]
+    ok = np.isfinite(rel[m]).all(axis=2)                            # (W, 11)
+    mask[b, r, c] = True
+    valid[b, r, c] = ok
+    nbrs[b, r, c] = np.where(ok[..., None], rel[m], 0.0)
     return {
-        "hist": (hist_pos - here).astype(np.float32),
+        "hist": (hist_pos - here[:, None]).astype(np.float32),
         "hist_vel": np.asarray(hist_vel, dtype=np.float32),
         "hist_acc": np.asarray(hist_acc, dtype=np.float32),
-        "can_left": bool(lane < lanes - 1),
-        "can_right": bool(lane > 0),
-        "lane_dev": np.float32(np.clip(dev, -1.0, 1.0)),
+        "can_left": lane < lanes - 1,
+        "can_right": lane > 0,
+        "lane_dev": np.clip(dev, -1.0, 1.0).astype(np.float32),
         "nbrs": nbrs,
         "nbrs_mask": mask,
         "nbrs_valid": valid,

@@ -32,7 +32,7 @@ driver's left; metres, seconds):
 import numpy as np
 
 from predictor.constants import CELL, FUTURE_EVERY, GRID_ROWS, HISTORY, HORIZON, LEFT, MANEUVERS, RIGHT, STEP
-from predictor.data.features import build_features
+from predictor.data.features import build_many
 from predictor.data.highd import read_folder
 from predictor.data.road_frame import lane_bounds, to_road_frame
 from warpfrs.errors import InputError
@@ -53,6 +53,8 @@ class Scene:
         self.first_frame = np.array([t.frame[0] for t in tracks], dtype=np.int64)
         self.length = lengths
         self.position = np.concatenate([t.position for t in tracks])     # (R, 2)
+        self.velocity = np.concatenate([t.velocity for t in tracks])
+        self.acceleration = np.concatenate([t.acceleration for t in tracks])
         frame = np.concatenate([t.frame for t in tracks])
         owner = np.repeat(np.arange(len(tracks)), lengths)
         order = np.argsort(frame, kind="stable")
@@ -150,19 +152,39 @@ def balanced(labels: np.ndarray, rng) -> np.ndarray:
     return np.sort(np.concatenate([rng.choice(p, n, replace=False) for p in pools]))
 
 
-def features_at(scene: Scene, k: int, i: int) -> dict:
-    """The predictor inputs of track k of `scene` at its index i (`build_features` of its 2-s
-    history and its neighbours at t): what a training sample holds besides its future, and what
-    the risk loop on a recording and the lane-change detection feed the predictor."""
-    track, d = scene.tracks[k], frames_per_step(scene.recording)
-    past = np.arange(i - (HISTORY - 1) * d, i + 1, d)
-    others = scene.others_at(track.frame[i], k, track.position[i, 0])
-    return build_features(track.position[past], track.velocity[past], track.acceleration[past],
-                          scene.positions(others, track.frame[past]), scene.bounds)
+def features_many(scene: Scene, tracks, index, chunk: int = 4096) -> dict:
+    """Stacked predictor inputs of the vehicle-times (tracks[n], index[n]) of `scene` (track number,
+    index in its track): `build_many` of each one's 2-s history and of the carriageway's other
+    vehicles observed at t within NEIGHBOUR_REACH of it along the road. What a training sample
+    holds besides its future, and what the risk loop on a recording, the confidence tracker and the
+    lane-change detection feed the predictor; `chunk` vehicle-times at a time."""
+    tracks, index = np.asarray(tracks, dtype=np.int64), np.asarray(index, dtype=np.int64)
+    parts = [_features_chunk(scene, tracks[s:s + chunk], index[s:s + chunk])
+             for s in range(0, max(len(tracks), 1), chunk)]
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
 
 
-def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True) -> dict:
-    """Features, futures and identifiers of the samples ``cand`` (rows of ``candidates``)."""
+def _features_chunk(scene: Scene, tracks: np.ndarray, index: np.ndarray) -> dict:
+    d = frames_per_step(scene.recording)
+    back = np.arange(-(HISTORY - 1) * d, 1, d)                      # (11,) frames before t
+    rows = scene.start[tracks, None] + index[:, None] + back        # (N, 11) rows of the concatenated tracks
+    frame = scene.first_frame[tracks] + index                       # (N,) t's frame (frames run on per track)
+    # the other vehicles observed at t: each vehicle-time's run of the frame-sorted rows
+    lo, hi = np.searchsorted(scene.frame_sorted, frame), np.searchsorted(scene.frame_sorted, frame + 1)
+    owner = np.repeat(np.arange(len(tracks)), hi - lo)
+    at = np.arange(len(owner)) - np.repeat(np.cumsum(hi - lo) - (hi - lo), hi - lo) + np.repeat(lo, hi - lo)
+    others = scene.owner_sorted[at]
+    x = scene.position[scene.start[tracks] + index, 0]
+    near = (np.abs(scene.position[scene.by_frame[at], 0] - x[owner]) < NEIGHBOUR_REACH) & (others != tracks[owner])
+    owner, others = owner[near], others[near]
+    nbr_hist = scene.positions(others, frame[owner, None] + back).reshape(-1, HISTORY, 2)
+    return build_many(scene.position[rows], scene.velocity[rows], scene.acceleration[rows], nbr_hist, owner,
+                      scene.bounds)
+
+
+def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True, chunk: int = 4096) -> dict:
+    """Features, futures and identifiers of the samples ``cand`` (rows of ``candidates``), each
+    scene's `chunk` at a time (`features_many`)."""
     from tqdm import tqdm
 
     n = len(cand)
@@ -171,22 +193,28 @@ def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True) 
            "length": np.zeros(n, np.float32), "width": np.zeros(n, np.float32)}
     for name in ("fut", "fut_vel", "fut_acc"):
         out[name] = np.zeros((n, HORIZON, 2), np.float32)
-    rows = tqdm(cand, desc="samples", unit="sample", disable=not progress)
-    for j, (s, k, i, _) in enumerate(rows):
-        scene = scenes[s]
-        track = scene.tracks[k]
-        future = i + FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, HORIZON + 1)
-        here = track.position[i]
-        for name, value in features_at(scene, k, i).items():
-            if name not in out:
-                out[name] = np.zeros((n,) + np.shape(value), np.asarray(value).dtype)
-            out[name][j] = value
-        out["fut"][j] = track.position[future] - here
-        out["fut_vel"][j] = track.velocity[future]
-        out["fut_acc"][j] = track.acceleration[future]
-        out["recording"][j], out["vehicle_id"][j], out["frame"][j] = (
-            scene.recording.id, track.id, track.frame[i])
-        out["length"][j], out["width"][j] = track.length, track.width
+    bar = tqdm(total=n, desc="samples", unit="sample", disable=not progress)
+    for s in dict.fromkeys(cand[:, 0].tolist()):
+        scene, mine = scenes[s], np.flatnonzero(cand[:, 0] == s)
+        ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, HORIZON + 1)
+        for first in range(0, len(mine), chunk):
+            j = mine[first:first + chunk]
+            k, i = cand[j, 1], cand[j, 2]
+            for name, value in features_many(scene, k, i, chunk).items():
+                if name not in out:
+                    out[name] = np.zeros((n,) + value.shape[1:], value.dtype)
+                out[name][j] = value
+            here = scene.start[k] + i
+            future = here[:, None] + ahead
+            out["fut"][j] = scene.position[future] - scene.position[here][:, None]
+            out["fut_vel"][j], out["fut_acc"][j] = scene.velocity[future], scene.acceleration[future]
+            tracks = [scene.tracks[t] for t in k]
+            out["recording"][j] = scene.recording.id
+            out["vehicle_id"][j] = [t.id for t in tracks]
+            out["frame"][j] = scene.first_frame[k] + i
+            out["length"][j], out["width"][j] = [t.length for t in tracks], [t.width for t in tracks]
+            bar.update(len(j))
+    bar.close()
     return out
 
 

@@ -9,7 +9,7 @@ velocities (the first sample takes the second's).
 import numpy as np
 
 from predictor.constants import HISTORY, STEP
-from predictor.data.features import build_features
+from predictor.data.features import build_many
 from scenarios.guardian.episodes import LANE_WIDTH, LANES
 from warpfrs.collision import Vehicle
 
@@ -64,7 +64,9 @@ class History:
 
     def features(self, index) -> dict:
         """Stacked predictor inputs of the vehicles ``index``, every other vehicle a neighbour."""
-        pos, vel, acc = self.window()
-        rows = [build_features(pos[:, i], vel[:, i], acc[:, i], np.delete(pos, i, axis=1).transpose(1, 0, 2), BOUNDS)
-                for i in index]
-        return {name: np.stack([r[name] for r in rows]) for name in rows[0]}
+        pos, vel, acc = self.window()                       # (HISTORY, N, 2)
+        index = np.asarray(index, dtype=np.int64)
+        others = np.arange(pos.shape[1])
+        owner, other = np.nonzero(others[None, :] != index[:, None])   # each vehicle's others, in order
+        return build_many(pos[:, index].transpose(1, 0, 2), vel[:, index].transpose(1, 0, 2),
+                          acc[:, index].transpose(1, 0, 2), pos[:, other].transpose(1, 0, 2), owner, BOUNDS)
