@@ -108,7 +108,7 @@ def time_chunks(time: np.ndarray, count: int, size: int):
 
 
 def make_runner(engine, names: tuple, collision: str, confidence=None) -> Approaches:
-    """The ``Approaches`` an assessment runs on (its ego's box set per ego by ``assess``)."""
+    """The ``Approaches`` an assessment runs on (each pair it scores carries its ego's box)."""
     return Approaches(engine, names, collision, batch=BATCH, steps=STEPS, modes=modes(confidence))
 
 
@@ -144,8 +144,8 @@ def assess_egos(selections: list, predictor, engine, names=("predicted", "markov
     ego_of = np.concatenate([np.full(len(p["rows"]), e) for e, p in enumerate(parts)]).astype(np.int64)
     rows = np.concatenate([p["rows"] for p in parts]).reshape(-1, 3)
     frame = np.array([scene.tracks[k].frame[i] for _, k, i in rows], dtype=np.int64)
-    keys = np.stack([ego_of if confidence is not None else np.zeros_like(ego_of), rows[:, 1], rows[:, 2]], axis=1)
-    keys = np.concatenate([frame[:, None], keys], axis=1).reshape(-1, 4)
+    shared = ego_of if confidence is not None else np.zeros_like(ego_of)  # (with beliefs, one per ego)
+    keys = np.column_stack([frame, shared, rows[:, 1], rows[:, 2]]).reshape(-1, 4)
     unique, owner = np.unique(keys, axis=0, return_inverse=True)  # vehicle-times in time order
     owner = owner.ravel()
     vehicles = unique[:, 2:]                                     # (U, 2) track, index in its track
@@ -159,15 +159,15 @@ def assess_egos(selections: list, predictor, engine, names=("predicted", "markov
     keep = keep_frs and "predicted" in names
     p_step = {name: np.zeros((len(rows), STEPS)) for name in names}
     frs = np.zeros((len(rows), STEPS + 1, engine.grid.x.n, engine.grid.y.n), np.float32) if keep else None
-    times = np.unique(unique[:, 0], return_inverse=True)[1].ravel() if len(unique) else np.zeros(0, np.int64)
-    bar = tqdm(total=len(np.unique(frame)), desc="assessment times", unit="time", disable=not progress)
-    for part, done in time_chunks(times, len(np.unique(frame)), CHUNK):
+    distinct, times = np.unique(unique[:, 0], return_inverse=True)  # each vehicle-time's time number
+    bar = tqdm(total=len(distinct), desc="assessment times", unit="time", disable=not progress)
+    for part, done in time_chunks(times.ravel(), len(distinct), CHUNK):
         if part.stop > part.start:
             u = np.arange(part.start, part.stop)
-            at = [(0, int(k), int(i)) for k, i in vehicles[u]]
-            prediction = predictor.predict(predictor_inputs(scene, np.array(at))) if "predicted" in names else None
+            at = np.column_stack([np.zeros(len(u), np.int64), vehicles[u]])  # (time number unused, track, index)
+            prediction = predictor.predict(predictor_inputs(scene, at)) if "predicted" in names else None
             if tracker is not None and prediction is not None:
-                prediction = beliefs.online(tracker, scene, predictor, np.array(at), prediction,
+                prediction = beliefs.online(tracker, scene, predictor, at, prediction,
                                             [tuple(key) for key in unique[u, 1:3]])
             pairs = np.flatnonzero((owner >= part.start) & (owner < part.stop))
             lead = first[u]
