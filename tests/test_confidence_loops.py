@@ -98,3 +98,16 @@ def test_a_bad_confidence_value_gives_one_line(content, text, tmp_path, capsys):
     assert main(["calibrate", FIXTURE, "--confidence", value]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and text.replace("NAME", value) in err[0], err
+
+
+def test_egos_assessed_together_keep_their_own_beliefs(cutin):
+    """`assess_egos` of both cars at once, with confidence: each (ego, neighbour) keeps its own
+    belief, so each ego's P_col is what its own assessment gives."""
+    _, scenes, _, _ = cutin
+    engine = risk_loop.make_engine("cpu")  # (the product's grid holds both cars' speeds)
+    selections = [neighbours.select(scenes, str(t.id)) for t in scenes[0].tracks]
+    together = assess.assess_egos(selections, RecordingPredictor(), engine, ("predicted",), confidence=SPREAD)
+    for selection, found in zip(selections, together):
+        alone = assess.assess(selection, RecordingPredictor(), engine, ("predicted",), confidence=SPREAD)
+        assert len(found.rows) > 0 and found.p_col["predicted"].max() > 0.05
+        np.testing.assert_allclose(found.p_col["predicted"], alone.p_col["predicted"], atol=1e-6)
