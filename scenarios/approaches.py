@@ -50,10 +50,13 @@ class RealtimePath(Protocol):
     """What the approaches need of a real-time path (`RealtimeFRS`, `RealtimeMarkov`)."""
 
     batch: int
+    ego: Vehicle
 
     def assess(self, inputs, states, ego_positions, vehicles=None) -> np.ndarray: ...
 
     def marginals(self) -> np.ndarray: ...
+
+    def score(self, candidates, origins, ego=None, ego_spread=None, reduce="steps", against=None) -> np.ndarray: ...
 
 
 def in_batches(realtime: RealtimePath, inputs, states, plans, vehicles, after=None) -> tuple:
