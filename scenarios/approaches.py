@@ -232,9 +232,12 @@ class Approaches:
         """P_k (P, K) and the marginals (or None) of the pairs, an FRS per pair; the pairs of each
         ego box in calls of their own (a call scores one ego's box)."""
         p_step, frs, ego = np.zeros((len(owner), self.steps)), None, realtime.ego
+        by_box = {}
+        for p, box in enumerate(egos):
+            by_box.setdefault(box, []).append(p)
         try:
-            for box in dict.fromkeys(egos):
-                mine = np.flatnonzero([e == box for e in egos])
+            for box, mine in by_box.items():
+                mine = np.array(mine)
                 realtime.ego = box
                 p_step[mine], parts = in_batches(realtime, [inputs[b] for b in owner[mine]],
                                                  [states[b] for b in owner[mine]], list(plans[mine]),

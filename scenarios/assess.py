@@ -55,9 +55,8 @@ class Assessment:
     @property
     def drift(self) -> np.ndarray:
         """(N, 2) m/s, each row's grid frame velocity (`Grid.drift`; zero on a road-fixed grid)."""
-        tracks = self.selection.scene.tracks
-        velocity = np.array([tracks[k].velocity[i] for _, k, i in self.rows]).reshape(-1, 2)
-        return self.grid.drift(velocity)[0]
+        scene = self.selection.scene
+        return self.grid.drift(scene.velocity[scene.rows_of(self.rows[:, 1], self.rows[:, 2])])[0]
 
     @property
     def ego(self):
@@ -143,14 +142,13 @@ def assess_egos(selections: list, predictor, engine, names=("predicted", "markov
     # the pairs: (ego, row) of each ego's on-grid rows; each pair's vehicle-time, shared where allowed
     ego_of = np.concatenate([np.full(len(p["rows"]), e) for e, p in enumerate(parts)]).astype(np.int64)
     rows = np.concatenate([p["rows"] for p in parts]).reshape(-1, 3)
-    frame = np.array([scene.tracks[k].frame[i] for _, k, i in rows], dtype=np.int64)
+    frame = scene.first_frame[rows[:, 1]] + rows[:, 2]
     shared = ego_of if confidence is not None else np.zeros_like(ego_of)  # (with beliefs, one per ego)
     keys = np.column_stack([frame, shared, rows[:, 1], rows[:, 2]]).reshape(-1, 4)
-    unique, owner = np.unique(keys, axis=0, return_inverse=True)  # vehicle-times in time order
+    # the vehicle-times in time order, a pair of each (`first`), each pair's vehicle-time (`owner`)
+    unique, first, owner = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     owner = owner.ravel()
     vehicles = unique[:, 2:]                                     # (U, 2) track, index in its track
-    first = np.zeros(len(unique), dtype=np.int64)
-    first[owner[::-1]] = np.arange(len(owner))[::-1]             # a pair of each vehicle-time
     states, accels = np.concatenate([p["states"] for p in parts]), np.concatenate([p["accels"] for p in parts])
     boxes = [b for p in parts for b in p["boxes"]]
     plans = np.concatenate([p["plan"] for p in parts]).reshape(-1, STEPS, 2)
@@ -199,11 +197,12 @@ def _ego_rows(selection: Selection, grid: Grid) -> dict:
     scene, ego = selection.scene, selection.scene.tracks[selection.ego]
     on = on_grid(grid, selection.velocity)
     rows = selection.rows[on]
-    tracks = [scene.tracks[k] for k in rows[:, 1]]
-    origin = np.array([t.position[i] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 2)
+    at = scene.rows_of(rows[:, 1], rows[:, 2])
+    origin = scene.position[at]
     ahead = FUTURE_EVERY * frames_per_step(scene.recording) * np.arange(1, STEPS + 1)
     return {"rows": rows, "origin": origin, "skipped": int((~on).sum()),
-            "states": np.array([[0.0, 0.0, *t.velocity[i]] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 4),
-            "accels": np.array([t.acceleration[i] for t, (_, _, i) in zip(tracks, rows)]).reshape(-1, 2),
-            "boxes": [Vehicle(t.length, t.width) for t in tracks], "ego": Vehicle(ego.length, ego.width),
+            "states": np.concatenate([np.zeros((len(at), 2)), scene.velocity[at]], axis=1),
+            "accels": scene.acceleration[at],
+            "boxes": [Vehicle(scene.tracks[k].length, scene.tracks[k].width) for k in rows[:, 1]],
+            "ego": Vehicle(ego.length, ego.width),
             "plan": ego.position[selection.ego_index[rows[:, 0], None] + ahead] - origin[:, None]}  # (N, K, 2)

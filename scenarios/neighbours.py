@@ -38,7 +38,7 @@ class Selection:
     @property
     def velocity(self) -> np.ndarray:
         """(N, 2) m/s, each neighbour's velocity at its time."""
-        return np.array([self.scene.tracks[k].velocity[i] for _, k, i in self.rows]).reshape(-1, 2)
+        return self.scene.velocity[self.scene.rows_of(self.rows[:, 1], self.rows[:, 2])]
 
 
 def find_ego(scenes, spec: str) -> tuple:

@@ -60,6 +60,11 @@ class Scene:
         order = np.argsort(frame, kind="stable")
         self.by_frame, self.frame_sorted, self.owner_sorted = order, frame[order], owner[order]
 
+    def rows_of(self, tracks, index) -> np.ndarray:
+        """Rows of the concatenated tracks (`position`, `velocity`, `acceleration`) of track
+        tracks[n] at its index index[n] (any shapes that broadcast)."""
+        return self.start[np.asarray(tracks)] + np.asarray(index)
+
     def others_at(self, frame: int, track: int, x: float) -> np.ndarray:
         """Indices of the other tracks observed at ``frame`` within NEIGHBOUR_REACH of ``x`` (m)."""
         lo, hi = np.searchsorted(self.frame_sorted, [frame, frame + 1])
@@ -167,14 +172,14 @@ def features_many(scene: Scene, tracks, index, chunk: int = 4096) -> dict:
 def _features_chunk(scene: Scene, tracks: np.ndarray, index: np.ndarray) -> dict:
     d = frames_per_step(scene.recording)
     back = np.arange(-(HISTORY - 1) * d, 1, d)                      # (11,) frames before t
-    rows = scene.start[tracks, None] + index[:, None] + back        # (N, 11) rows of the concatenated tracks
+    rows = scene.rows_of(tracks[:, None], index[:, None] + back)     # (N, 11)
     frame = scene.first_frame[tracks] + index                       # (N,) t's frame (frames run on per track)
     # the other vehicles observed at t: each vehicle-time's run of the frame-sorted rows
     lo, hi = np.searchsorted(scene.frame_sorted, frame), np.searchsorted(scene.frame_sorted, frame + 1)
     owner = np.repeat(np.arange(len(tracks)), hi - lo)
     at = np.arange(len(owner)) - np.repeat(np.cumsum(hi - lo) - (hi - lo), hi - lo) + np.repeat(lo, hi - lo)
     others = scene.owner_sorted[at]
-    x = scene.position[scene.start[tracks] + index, 0]
+    x = scene.position[scene.rows_of(tracks, index), 0]
     near = (np.abs(scene.position[scene.by_frame[at], 0] - x[owner]) < NEIGHBOUR_REACH) & (others != tracks[owner])
     owner, others = owner[near], others[near]
     nbr_hist = scene.positions(others, frame[owner, None] + back).reshape(-1, HISTORY, 2)
@@ -204,7 +209,7 @@ def sample_arrays(scenes: list[Scene], cand: np.ndarray, progress: bool = True, 
                 if name not in out:
                     out[name] = np.zeros((n,) + value.shape[1:], value.dtype)
                 out[name][j] = value
-            here = scene.start[k] + i
+            here = scene.rows_of(k, i)
             future = here[:, None] + ahead
             out["fut"][j] = scene.position[future] - scene.position[here][:, None]
             out["fut_vel"][j], out["fut_acc"][j] = scene.velocity[future], scene.acceleration[future]
