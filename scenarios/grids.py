@@ -1,8 +1,9 @@
-"""Which grid a command runs on: `--grid auto | moving | moving-wide | paper | wide | FILE`.
+"""Which grid a command runs on: `--grid auto | moving | moving-wide | braking | paper | wide | FILE`.
 
 `moving` is the product's grid (`Grid.moving`: 1 m x 0.5 m cells in a frame moving with the
 vehicle, the paper's velocity axes, vx 20..40 m/s), `moving-wide` the same with vx from 0 m/s
-(congested real traffic, braking; twice the states); `paper` and `wide` are the paper's grid fixed
+(congested real traffic, braking; twice the states), `braking` that with x from -22 m (a car
+braking at 9 m/s^2 for 2 s: the guardian's grid); `paper` and `wide` are the paper's grid fixed
 on the road and its wide form; FILE a JSON grid (`Grid.parse`). `auto` takes `moving` unless more
 than `OFF_AXIS_SHARE` of the speeds leave its vx axis, and then `moving-wide`, saying so on
 stderr. Vehicle-times whose speed is off the chosen grid are skipped and counted by the commands.
@@ -13,7 +14,8 @@ import numpy as np
 
 from warpfrs import Grid
 
-PRESETS = {"moving": Grid.moving, "moving-wide": Grid.moving_wide, "paper": Grid.paper, "wide": Grid.wide}
+PRESETS = {"moving": Grid.moving, "moving-wide": Grid.moving_wide, "braking": Grid.braking, "paper": Grid.paper,
+           "wide": Grid.wide}
 CHOICES = ("auto",) + tuple(PRESETS)
 OFF_AXIS_SHARE = 0.01
 

@@ -244,9 +244,10 @@ def twins_figure(path: str, record: dict, title: str, crashes: str = "crashes", 
     return fig
 
 
-GUARD_LABELS = {"none": "no system", "ttc": "TTC rule (AEB baseline)", **LABELS}
-GUARD_STYLES = {"none": "*", "ttc": "d-.", **STYLES}
-GUARD_COLOURS = {"none": "k", "ttc": "C3", **COLOURS}
+GUARD_LABELS = {"none": "no system", "ttc": "TTC rule (AEB baseline)", **LABELS,
+                "hedged": "prediction-based, hedged by persistence (ours)"}
+GUARD_STYLES = {"none": "*", "ttc": "d-.", **STYLES, "hedged": "P-"}
+GUARD_COLOURS = {"none": "k", "ttc": "C3", **COLOURS, "hedged": "C9"}
 
 
 def guard_figure(path: str, systems: dict, title: str):

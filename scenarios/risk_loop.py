@@ -51,24 +51,26 @@ def check_speeds(event, times, grid: Grid) -> None:
                                  f"another --grid (or event) is needed")
 
 
-def make_engine(device: str, grid: Grid = None) -> Engine:
-    """The engine of a whole run: the product's moving grid (unless given), the paper's inputs
-    and constraints, the split mapping."""
-    return Engine(grid or Grid.moving(), Inputs.paper(), Constraints(), DT, "split", device)
+def make_engine(device: str, grid: Grid = None, inputs: Inputs = None) -> Engine:
+    """The engine of a whole run: the product's moving grid and the paper's inputs (unless given),
+    the paper's constraints, the split mapping."""
+    return Engine(grid or Grid.moving(), inputs or Inputs.paper(), Constraints(), DT, "split", device)
 
 
 @dataclass(frozen=True)
 class Models:
     """What the units of a run build once per process (``scenarios.execution.memo``): the engine on
-    the `Grid` `grid` on the device `device` as asked (auto | cpu | cuda | cuda:N;
-    ``execution.process_device``), and the predictor of the `execution.Recipe` `predictor`."""
+    the `Grid` `grid` and the `Inputs` `inputs` (None: the paper's) on the device `device` as asked
+    (auto | cpu | cuda | cuda:N; ``execution.process_device``), and the predictor of the
+    `execution.Recipe` `predictor`."""
 
     device: str
     predictor: execution.Recipe
     grid: Grid
+    inputs: Inputs = None
 
     def engine(self) -> Engine:
-        return execution.memo(make_engine, execution.process_device(self.device), self.grid)
+        return execution.memo(make_engine, execution.process_device(self.device), self.grid, self.inputs)
 
     def load_predictor(self):
         return self.predictor.build()

@@ -9,13 +9,13 @@ from rerun_rows import at_times, read_rows
 
 from scenarios.approaches import Approaches
 from scenarios.guardian import candidates as plans
-from scenarios.guardian import systems
+from scenarios.guardian import persistence, systems
 from scenarios.guardian.episodes import LENGTH, WIDTH, Episode, build
 from scenarios.guardian.loop import run_episode
 from scenarios.guardian.observe import to_road
 from scenarios.guardian.run import parse_plan
 from scenarios.risk_loop import STEPS, make_engine
-from warpfrs import Axis, Grid
+from warpfrs import Axis, Grid, Inputs
 from warpfrs.cli import main
 from warpfrs.collision import Vehicle, combine
 from warpfrs.errors import InputError
@@ -184,3 +184,70 @@ def test_the_recorded_episode_is_the_first_hazard_one_the_system_intervenes_in()
     results = {"cutin-0000": result(True), "braking-0000": result(False), "clean-0000": result(False)}
     assert intervened_episode(episodes, results, "predicted", 0.1, plan).key == "braking-0000"
     assert intervened_episode(episodes, results, "predicted", 0.3, plan).key == "cutin-0000"   # none: the first
+
+
+BRAKING_GRID = Grid(Axis(-22.0, 10.0, 2.0, "grid.x"), Axis(-4.0, 4.0, 1.0, "grid.y"), Axis(0.0, 40.0, 2.0, "grid.vx"),
+                    Axis(-2.5, 2.5, 0.5, "grid.vy"), "moving")
+BRAKING_LEADER = Episode("braking", 1, 1)   # 3.6 m behind a leader braking at 8.5 m/s^2 from t = 0.03 s
+
+
+def test_the_persistent_hypothesis_keeps_each_car_s_measured_braking():
+    first = RecordingPredictor(left_ay=0.8).predict({"hist": np.zeros((2, 1))})
+    both = persistence.with_persistent(first, [[-7.5, 0.4], [1.0, -0.2]])
+    for name in ("weights", "mean", "std", "rho"):
+        np.testing.assert_array_equal(getattr(both, name)[:2], getattr(first, name))
+    assert both.mean[2:, ..., 0] == pytest.approx(np.array([-7.5, 1.0])[:, None, None] * np.ones((2, STEPS, 3)))
+    assert np.all(both.mean[2:, ..., 1] == 0.0) and np.all(both.std[2:] == persistence.STD)   # lateral speed kept
+    assert np.all(both.weights[2:] == pytest.approx(1 / 3)) and np.all(both.rho[2:] == 0.0)
+    np.testing.assert_allclose(persistence.mix(np.array([[0.1, 0.2, 0.5, 0.0]]), 0.25), [[0.2, 0.15]])
+
+
+def braking_history(seconds: float):
+    """The braking-leader episode's world and history ``seconds`` into it, the nominal driver driving."""
+    from scenarios.guardian.observe import History
+
+    world = build(BRAKING_LEADER)
+    history = History(world.ego, world.others)
+    history.sample()
+    while world.time < seconds - 1e-9:
+        world.step(0.1)
+        world.step(0.1)
+        history.sample()
+    return world, history
+
+
+def test_the_hedged_guardian_mixes_p_col_per_trajectory_and_sees_the_braking_leader():
+    engine = make_engine("cpu", BRAKING_GRID, Inputs.braking())
+    approaches = Approaches(engine, ("predicted",), "product", batch=8, steps=STEPS, ego=Vehicle(LENGTH, WIDTH))
+    predictor = RecordingPredictor(left_ay=0.0)
+    hedged, predicted = (systems.RiskGuardian(n, approaches, predictor) for n in ("hedged", "predicted"))
+    world, history = braking_history(0.6)
+    nominal = to_road(plans.positions(plans.start_state(world.ego), [plans.nominal(world.ego)], 4.0))
+    index = hedged.reachable(history, history.others, nominal)
+    origins, velocities = history.now(index)
+    accels = history.accelerations(index)
+    assert accels[:, 0].min() < -5.0                                   # the leader is measured braking
+    states = np.concatenate([np.zeros((len(index), 2)), velocities], axis=1)
+    boxes = [history.boxes[i] for i in index]
+    p_col = {}
+    for name, prediction in (("predicted", predictor.predict(history.features(index))),
+                             ("persistent", persistence.with_persistent(predictor.predict(history.features(index)),
+                                                                        accels))):
+        rows = slice(None) if name == "predicted" else slice(len(index), None)
+        cut = type(prediction)(*(getattr(prediction, f)[rows] for f in ("probs", "weights", "mean", "std", "rho")))
+        p_col[name] = combine(systems.score(approaches, "predicted", cut, states, accels, boxes, origins, nominal))[0]
+    w = persistence.WEIGHT
+    expected = 1 - np.prod(1 - ((1 - w) * p_col["predicted"] + w * p_col["persistent"]))
+    assert hedged.measure(world, history) == pytest.approx(expected, abs=1e-9)
+    assert predicted.measure(world, history) == pytest.approx(1 - np.prod(1 - p_col["predicted"]), abs=1e-9)
+    assert p_col["persistent"].max() > 0.5 > 0.05 > p_col["predicted"].max()   # keeps braking: a crash; else none
+
+
+def test_the_guardian_s_grid_and_inputs_hold_a_car_braking_hard_for_the_whole_horizon():
+    from scenarios.grids import select_grid
+
+    grid, inputs = select_grid("braking"), Inputs.braking()
+    assert grid == Grid.braking() and grid.shape == (33, 17, 101, 26) and grid.frame == "moving"
+    assert grid.x.lo <= -0.5 * plans.HARDEST_BRAKE * (STEPS * 0.4) ** 2 - LENGTH / 2     # 18 m behind, plus a half box
+    assert inputs.shape == (13, 7) and inputs.ax.lo == -plans.HARDEST_BRAKE
+    assert Inputs.parse(inputs.as_dict()) == inputs

@@ -132,6 +132,13 @@ class Grid:
         return cls(g.x, g.y, Axis(0.0, 40.0, 0.4, "grid.vx"), g.vy, "moving")
 
     @classmethod
+    def braking(cls) -> "Grid":
+        """`moving_wide` with x from -22 m: a vehicle braking at 9 m/s^2 (`Inputs.braking`) falls 18 m
+        behind its frame in 2 s. 33 x 17 x 101 x 26 states; the guardian's grid (`warpfrs guard`)."""
+        g = cls.moving_wide()
+        return cls(Axis(-22.0, 10.0, 1.0, "grid.x"), g.y, g.vx, g.vy, "moving")
+
+    @classmethod
     def parse(cls, value, key: str = "grid") -> "Grid":
         """A grid from `{"x": [lo, hi, step], "y": ..., "vx": ..., "vy": ..., "frame": "road"}`
         (case and grid files; frame optional, default "road")."""
@@ -197,6 +204,17 @@ class Inputs:
     def paper(cls) -> "Inputs":
         """The paper's 9 x 7 = 63 inputs (ay read as -1.5..1.5, the only reading that gives 63)."""
         return cls(Axis(-5.0, 3.0, 1.0, "inputs.ax"), Axis(-1.5, 1.5, 0.5, "inputs.ay"))
+
+    @classmethod
+    def braking(cls) -> "Inputs":
+        """The paper's inputs with ax from -9 m/s^2 (full braking on a dry road): 13 x 7 = 91 inputs,
+        so that an FRS can hold a car that keeps braking hard (the guardian's persistent hypothesis,
+        `scenarios.guardian.persistence`)."""
+        return cls(Axis(-9.0, 3.0, 1.0, "inputs.ax"), Axis(-1.5, 1.5, 0.5, "inputs.ay"))
+
+    def as_dict(self) -> dict:
+        """The `parse` form: {"ax": [lo, hi, step], "ay": [lo, hi, step]}."""
+        return {name: [a.lo, a.hi, a.step] for name, a in (("ax", self.ax), ("ay", self.ay))}
 
     @property
     def shape(self) -> tuple:

@@ -51,7 +51,7 @@ def confidence(args):
 def add_recording_grid(p) -> None:
     """--grid of a command on recordings: auto picks by the recorded speeds."""
     p.add_argument("--grid", default="auto",
-                   help="auto | moving | moving-wide | paper | wide | FILE.json (default auto: moving, or "
+                   help="auto | moving | moving-wide | braking | paper | wide | FILE.json (default auto: moving, or "
                         "moving-wide when the speeds leave its 20..40 m/s)")
 
 
@@ -68,10 +68,11 @@ def check_outputs(args) -> None:
             check_output(getattr(args, flag), f"--{flag}", suffix)
 
 
-def models(args, grid, options: execution.Options) -> Models:
-    """The recipes of the engine on ``grid`` and the predictor (``scenarios.risk_loop.Models``) of a
-    command run in units. The device is checked, and auto announced, here; on a cluster each worker
-    resolves it (``execution.process_device``), and the parallel workers get it as asked."""
+def models(args, grid, options: execution.Options, inputs=None) -> Models:
+    """The recipes of the engine on ``grid`` and ``inputs`` (None: the paper's) and the predictor
+    (``scenarios.risk_loop.Models``) of a command run in units. The device is checked, and auto
+    announced, here; on a cluster each worker resolves it (``execution.process_device``), and the
+    parallel workers get it as asked."""
     from predictor.api import DEFAULT_A, DEFAULT_LC
 
     checkpoints = []
@@ -82,7 +83,7 @@ def models(args, grid, options: execution.Options) -> Models:
     device = args.device if options.cluster is not None else resolve_device(args.device)
     recipes = Models(args.device if options.parallel else device,
                      execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints), tuple(checkpoints)),
-                     grid)
+                     grid, inputs)
     recipes.load_predictor()  # checked once, here: a unit would fail on it, and be retried on every worker
     return recipes
 

@@ -7,9 +7,11 @@ from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import CHOICES, select_grid
 from scenarios.guardian import metrics
 from scenarios.guardian.episodes import draw
+from scenarios.guardian.persistence import STD, WEIGHT
 from scenarios.guardian.run import parse_plan, summarize, units
-from scenarios.guardian.systems import DEFAULT_THRESHOLDS, SYSTEMS
+from scenarios.guardian.systems import DEFAULT_THRESHOLDS, RISK_SYSTEMS, SYSTEMS
 from scenarios.sweep import write_json
+from warpfrs import Inputs
 from warpfrs.errors import InputError
 from warpfrs.options import add_device, command_parser
 from warpfrs.values import integer_option, seed_option
@@ -33,9 +35,10 @@ def register(sub, command: str, help: str) -> None:
     g.add_argument("--thresholds", nargs="+", metavar="SYSTEM=V,V",
                    help=f"a system's sweep, e.g. ttc=1,2 predicted=0.1,0.3 (TTC in s, the others' P_col; "
                         f"default {defaults})")
-    g.add_argument("--grid", default="moving-wide", help=f"{' | '.join(c for c in CHOICES if c != 'auto')} | "
-                                                         f"FILE.json (default moving-wide: braking leaders slow "
-                                                         f"below the moving grid's 20 m/s)")
+    g.add_argument("--grid", default="braking", help=f"{' | '.join(c for c in CHOICES if c != 'auto')} | "
+                                                     f"FILE.json (default braking: braking leaders slow below the "
+                                                     f"moving grid's 20 m/s and fall 18 m behind its frame); the "
+                                                     f"inputs reach -9 m/s^2 (Inputs.braking)")
     add_device(g)
     for flag in OUTPUTS:
         g.add_argument(f"--{flag}", help=OUTPUTS[flag][1])
@@ -56,10 +59,11 @@ def run(args) -> int:
     plan = parse_plan(args.systems, args.thresholds)
     episodes = draw(hazards, clean, args.seed)
     if args.grid == "auto":
-        raise InputError("--grid: auto picks by recorded speeds; name a grid (moving-wide, the default)")
+        raise InputError("--grid: auto picks by recorded speeds; name a grid (braking, the default)")
     recorded = _recorded(args, episodes, plan)
-    recipes = models(args, select_grid(args.grid), options)
+    recipes = models(args, select_grid(args.grid), options, Inputs.braking())
     config = {"command": "guard", "seed": args.seed, "plan": plan, "grid": recipes.grid.as_dict(),
+              "inputs": recipes.inputs.as_dict(), "persistence": {"weight": WEIGHT, "std": STD},
               "predictor": recipes.predictor}
     start = time.perf_counter()
     report = execution.run(units(recipes, plan, episodes), config, options, "episodes", inputs=run_inputs((), recipes))
@@ -95,7 +99,7 @@ def _recorded(args, episodes: list, plan: dict):
     picks it after the run), None without --rerun; InputError for an unknown key or no P_col system."""
     if not args.rerun:
         return None
-    risky = [n for n in plan if n in ("markov", "predicted")]
+    risky = [n for n in plan if n in RISK_SYSTEMS]
     if not risky:
         raise InputError("--rerun: records the candidates of a P_col system; add markov or predicted to --systems")
     keys = {e.key: e for e in episodes}

@@ -18,7 +18,7 @@ BATCH = 4  # vehicles per real-time call, at most: few reach a plan, and the CPU
 
 
 def parse_plan(names: str, thresholds: list = ()) -> dict:
-    """System -> thresholds: ``names`` "none,ttc,markov,predicted" (a subset, in that order); each
+    """System -> thresholds: ``names`` "none,ttc,markov,predicted,hedged" (a subset, in that order); each
     ``thresholds`` entry "SYSTEM=V,V,..." replaces that system's defaults (``systems.DEFAULT_THRESHOLDS``)."""
     chosen = [n.strip() for n in names.split(",") if n.strip()]
     unknown = [n for n in chosen if n not in systems.SYSTEMS]
@@ -47,10 +47,10 @@ def approaches(models, names: tuple) -> Approaches:
 
 def build_systems(models, names) -> dict:
     """System -> the system, built on this process's objects."""
-    risky = tuple(n for n in names if n in ("markov", "predicted"))
+    risky = tuple(sorted({"markov" if n == "markov" else "predicted" for n in names if n in systems.RISK_SYSTEMS}))
     shared = approaches(models, risky) if risky else None
     predictor = None
-    if "predicted" in names:
+    if "predicted" in risky:
         import torch
 
         torch.set_num_threads(1)   # a few vehicles per call: more threads only wait on the others' cores

@@ -12,6 +12,9 @@
   threshold it takes the lowest-risk plan of ``candidates.candidate_set`` (the gentlest, by
   ``Maneuver.cost``, of those within ``TIE`` of the lowest risk); below it hands back (the alarm
   rule of ``scenarios.alarm`` at the threshold).
+- ``hedged``: ``predicted`` with each vehicle's P_col mixed per trajectory with that of the
+  persistent hypothesis (``persistence``: it keeps braking as measured), weight
+  ``persistence.WEIGHT``.
 """
 from dataclasses import dataclass
 
@@ -19,6 +22,7 @@ import numpy as np
 
 from scenarios.alarm import alarms
 from scenarios.guardian import candidates as plans
+from scenarios.guardian import persistence
 from scenarios.guardian.episodes import LANE_WIDTH, LANES
 from scenarios.guardian.observe import to_road
 from warpfrs.collision import combine, half_extents
@@ -26,8 +30,10 @@ from warpfrs.collision import combine, half_extents
 AEB_DECEL = plans.HARDEST_BRAKE  # m/s^2, the TTC rule's braking
 MERGING_SPEED = 0.3              # m/s toward the ego's lane, what makes a car in the next lane a merging one
 TIE = 1e-3                       # risks this close to the lowest count as equal
-SYSTEMS = ("none", "ttc", "markov", "predicted")
-DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 2.0, 3.0), "markov": (0.1, 0.3, 0.6), "predicted": (0.1, 0.3, 0.6)}
+SYSTEMS = ("none", "ttc", "markov", "predicted", "hedged")
+RISK_SYSTEMS = ("markov", "predicted", "hedged")
+DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 2.0, 3.0), "markov": (0.1, 0.3, 0.6), "predicted": (0.1, 0.3, 0.6),
+                      "hedged": (0.03, 0.1, 0.3)}
 
 
 @dataclass
@@ -88,9 +94,9 @@ class TTCRule:
         return Decision(plans.braking(world.ego, AEB_DECEL), value)
 
 
-def combined_risk(p_step: np.ndarray) -> np.ndarray:
-    """Risk per plan (G,) from P_k (G, V, K): 1 - prod_v (1 - P_col,v), P_col,v by the product rule."""
-    return 1.0 - np.prod(1.0 - combine(p_step, "product"), axis=-1)
+def combined_risk(p_col: np.ndarray) -> np.ndarray:
+    """Risk per plan (G,) from P_col (G, V): 1 - prod_v (1 - P_col,v)."""
+    return 1.0 - np.prod(1.0 - p_col, axis=-1)
 
 
 def choose(risks: np.ndarray, maneuvers: list, lane: int) -> int:
@@ -100,13 +106,15 @@ def choose(risks: np.ndarray, maneuvers: list, lane: int) -> int:
 
 
 class RiskGuardian:
-    """A P_col-based guardian on ``approaches`` (a ``scenarios.approaches.Approaches``) running the
-    approach ``name`` ("predicted" or "markov"); ``predictor`` for the predicted one. It intervenes
-    while the nominal plan's risk is at or above the threshold."""
+    """A P_col-based guardian ``name`` (one of ``RISK_SYSTEMS``) on ``approaches`` (a
+    ``scenarios.approaches.Approaches``); ``predictor`` for the predicted ones. It intervenes while
+    the nominal plan's risk is at or above the threshold."""
 
     def __init__(self, name: str, approaches, predictor=None):
         self.name, self.approaches, self.predictor = name, approaches, predictor
         self.engine = approaches.engine
+        self.approach = "markov" if name == "markov" else "predicted"
+        self.persistence = persistence.WEIGHT if name == "hedged" else 0.0
 
     def reachable(self, history, index, road_plans: np.ndarray) -> list:
         """The vehicles of ``index`` whose FRS can overlap a plan of ``road_plans`` (G, K, 2) (road
@@ -133,11 +141,16 @@ class RiskGuardian:
         if not index:
             return np.zeros(len(road_plans))
         origins, velocities = history.now(index)
-        prediction = self.predictor.predict(history.features(index)) if self.name == "predicted" else None
+        accels, boxes = history.accelerations(index), [history.boxes[i] for i in index]
+        prediction = self.predictor.predict(history.features(index)) if self.approach == "predicted" else None
         states = np.concatenate([np.zeros((len(index), 2)), velocities], axis=1)
-        p_step = score(self.approaches, self.name, prediction, states, history.accelerations(index),
-                       [history.boxes[i] for i in index], origins, road_plans)
-        return combined_risk(p_step)
+        copies = 1
+        if self.persistence:   # the same vehicles again under the persistent hypothesis
+            prediction, copies = persistence.with_persistent(prediction, accels), 2
+        tile = lambda a: np.tile(a, (copies, 1))   # noqa: E731
+        p_col = combine(score(self.approaches, self.approach, prediction, tile(states), tile(accels), boxes * copies,
+                              tile(origins), road_plans), "product")                       # (G, copies V)
+        return combined_risk(persistence.mix(p_col, self.persistence) if self.persistence else p_col)
 
     def measure(self, world, history) -> float:
         """The nominal plan's risk."""
