@@ -101,7 +101,8 @@ def _recorded(args, episodes: list, plan: dict):
         return None
     risky = [n for n in plan if n in RISK_SYSTEMS]
     if not risky:
-        raise InputError("--rerun: records the candidates of a P_col system; add markov or predicted to --systems")
+        raise InputError(f"--rerun: records the candidates of a P_col system; add one of {', '.join(RISK_SYSTEMS)} "
+                         "to --systems")
     keys = {e.key: e for e in episodes}
     key = args.rerun_episode
     if key is not None and key not in keys:

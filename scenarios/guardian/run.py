@@ -47,7 +47,7 @@ def approaches(models, names: tuple) -> Approaches:
 
 def build_systems(models, names) -> dict:
     """System -> the system, built on this process's objects."""
-    risky = tuple(sorted({"markov" if n == "markov" else "predicted" for n in names if n in systems.RISK_SYSTEMS}))
+    risky = tuple(sorted({systems.APPROACH[n] for n in names if n in systems.APPROACH}))
     shared = approaches(models, risky) if risky else None
     predictor = None
     if "predicted" in risky:

@@ -31,7 +31,8 @@ AEB_DECEL = plans.HARDEST_BRAKE  # m/s^2, the TTC rule's braking
 MERGING_SPEED = 0.3              # m/s toward the ego's lane, what makes a car in the next lane a merging one
 TIE = 1e-3                       # risks this close to the lowest count as equal
 SYSTEMS = ("none", "ttc", "markov", "predicted", "hedged")
-RISK_SYSTEMS = ("markov", "predicted", "hedged")
+APPROACH = {"markov": "markov", "predicted": "predicted", "hedged": "predicted"}   # P_col system -> its approach
+RISK_SYSTEMS = tuple(APPROACH)
 DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 2.0, 3.0), "markov": (0.1, 0.3, 0.6), "predicted": (0.1, 0.3, 0.6),
                       "hedged": (0.03, 0.1, 0.3)}
 
@@ -113,7 +114,7 @@ class RiskGuardian:
     def __init__(self, name: str, approaches, predictor=None):
         self.name, self.approaches, self.predictor = name, approaches, predictor
         self.engine = approaches.engine
-        self.approach = "markov" if name == "markov" else "predicted"
+        self.approach = APPROACH[name]
         self.persistence = persistence.WEIGHT if name == "hedged" else 0.0
 
     def reachable(self, history, index, road_plans: np.ndarray) -> list:
@@ -140,16 +141,15 @@ class RiskGuardian:
         index = self.reachable(history, history.others, road_plans)
         if not index:
             return np.zeros(len(road_plans))
-        origins, velocities = history.now(index)
-        accels, boxes = history.accelerations(index), [history.boxes[i] for i in index]
+        accels = history.accelerations(index)
         prediction = self.predictor.predict(history.features(index)) if self.approach == "predicted" else None
+        if self.persistence:   # the same vehicles again, under the persistent hypothesis
+            prediction = persistence.with_persistent(prediction, accels)
+            index, accels = index * 2, np.concatenate([accels, accels])
+        origins, velocities = history.now(index)
         states = np.concatenate([np.zeros((len(index), 2)), velocities], axis=1)
-        copies = 1
-        if self.persistence:   # the same vehicles again under the persistent hypothesis
-            prediction, copies = persistence.with_persistent(prediction, accels), 2
-        tile = lambda a: np.tile(a, (copies, 1))   # noqa: E731
-        p_col = combine(score(self.approaches, self.approach, prediction, tile(states), tile(accels), boxes * copies,
-                              tile(origins), road_plans), "product")                       # (G, copies V)
+        p_col = combine(score(self.approaches, self.approach, prediction, states, accels,
+                              [history.boxes[i] for i in index], origins, road_plans), "product")   # (G, V)
         return combined_risk(persistence.mix(p_col, self.persistence) if self.persistence else p_col)
 
     def measure(self, world, history) -> float:
