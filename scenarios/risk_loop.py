@@ -51,16 +51,17 @@ def check_speeds(event, times, grid: Grid) -> None:
                                  f"another --grid (or event) is needed")
 
 
-def make_engine(device: str, grid: Grid = None, inputs: Inputs = None) -> Engine:
-    """The engine of a whole run: the product's moving grid and the paper's inputs (unless given),
-    the paper's constraints, the split mapping."""
-    return Engine(grid or Grid.moving(), inputs or Inputs.paper(), Constraints(), DT, "split", device)
+def make_engine(device: str, grid: Grid = None, inputs: Inputs = None, constraints: Constraints = None) -> Engine:
+    """The engine of a whole run: the product's moving grid, the paper's inputs and the paper's
+    constraints (unless given), the split mapping."""
+    return Engine(grid or Grid.moving(), inputs or Inputs.paper(), constraints or Constraints(), DT, "split", device)
 
 
 @dataclass(frozen=True)
 class Models:
     """What the units of a run build once per process (``scenarios.execution.memo``): the engine on
-    the `Grid` `grid` and the `Inputs` `inputs` (None: the paper's) on the device `device` as asked
+    the `Grid` `grid`, the `Inputs` `inputs` and the `Constraints` `constraints` (None: the
+    paper's) on the device `device` as asked
     (auto | cpu | cuda | cuda:N; ``execution.process_device``), and the predictor of the
     `execution.Recipe` `predictor`."""
 
@@ -68,9 +69,11 @@ class Models:
     predictor: execution.Recipe
     grid: Grid
     inputs: Inputs = None
+    constraints: Constraints = None
 
     def engine(self) -> Engine:
-        return execution.memo(make_engine, execution.process_device(self.device), self.grid, self.inputs)
+        return execution.memo(make_engine, execution.process_device(self.device), self.grid, self.inputs,
+                              self.constraints)
 
     def load_predictor(self):
         return self.predictor.build()

@@ -11,7 +11,7 @@ from scenarios.approaches import Approaches
 from scenarios.guardian import candidates as plans
 from scenarios.guardian import persistence, systems
 from scenarios.guardian.episodes import LENGTH, WIDTH, Episode, build
-from scenarios.guardian.loop import run_episode
+from scenarios.guardian.loop import HOLD, run_episode
 from scenarios.guardian.observe import to_road
 from scenarios.guardian.run import parse_plan
 from scenarios.risk_loop import STEPS, make_engine
@@ -35,6 +35,18 @@ def test_plans_move_as_their_maneuver_says():
     _, y, _, vy = plans.motion(moving, 0.0, 8.0, 3.0, [1e-6, 3.0, 4.0])
     assert y == pytest.approx([4.0, 8.0, 8.0], abs=1e-5) and vy == pytest.approx([1.5, 0.0, 0.0], abs=1e-5)
     assert len(plans.candidate_set(0, 3)) >= 50 and len(plans.candidate_set(1, 3)) == 81
+
+
+def test_a_lane_change_is_drivable_only_within_grip_and_heading():
+    maneuvers = [plans.Maneuver(-9.0, 0, 4.0), plans.Maneuver(-3.5, 0, 4.0), plans.Maneuver(-7.0, 0, 2.0),
+                 plans.Maneuver(0.0, 0, 2.0), plans.Maneuver(-9.0, 1, 2.0)]
+    fast, slow = np.array([0.0, 4.0, 25.0, 0.0]), np.array([0.0, 4.0, 8.0, 0.0])
+    # 4 m in 4 s peaks at 1.44 m/s^2 and 1.88 m/s sideways, in 2 s at 5.77 and 3.75
+    assert plans.drivable(fast, maneuvers, 1, 4.0).tolist() == [False, True, False, True, True]
+    # at 8 m/s braking at 3.5 for 4 s stops; keeping 8 m/s allows 1.62 m/s sideways (0.2 rad), not 3.75
+    assert plans.drivable(slow, maneuvers, 1, 4.0).tolist() == [False, False, False, False, True]
+    assert plans.drivable(slow, [plans.Maneuver(0.0, 0, 4.0)], 1, 4.0).tolist() == [False]
+    assert plans.drivable(slow + [0, 0, 2.0, 0], [plans.Maneuver(0.0, 0, 4.0)], 1, 4.0).tolist() == [True]
 
 
 def test_the_ttc_rule_brakes_below_its_threshold():
@@ -62,7 +74,30 @@ def test_an_unguarded_crash_bound_cut_in_crashes_and_the_ttc_rule_acts_at_its_th
     ttc = run_episode(CRASHING_CUTIN, systems.TTCRule(), (2.0,), keep_frames=True)[0]
     values = [f["decision"].value for f in ttc.frames]
     acting = [f["decision"].maneuver is not None for f in ttc.frames]
-    assert acting == [v < 2.0 for v in values] and any(acting) and ttc.interventions >= 1
+    assert acting == held([v < 2.0 for v in values]) and any(acting) and ttc.interventions >= 1
+
+
+def held(triggered: list) -> list:
+    """Which decisions hold the ego, from which are at or above the threshold: from each one that
+    is until the HOLD + 1-th in a row that is not."""
+    out, calm = [], HOLD + 1
+    for t in triggered:
+        calm = 0 if t else calm + 1
+        out.append(calm <= HOLD)
+    return out
+
+
+def test_the_nominal_driver_stops_behind_a_car_stopped_too_close_and_does_not_reverse():
+    world = build(Episode("clean", 0, 0))
+    ego, ahead = world.ego, world.others[0]
+    ahead.position, ahead.speed, ahead.heading = ego.position + [LENGTH + 1.0, 0.0], 0.0, 0.0
+    ahead.act, ahead.step = (lambda action=None: None), (lambda dt: None)     # it stands
+    ego.speed, world.time, x = 2.0, 0.0, ego.position[0]
+    for _ in range(20):
+        world.step(0.1)
+        assert ego.speed >= 0.0 and ego.position[0] >= x - 1e-9     # IDM brakes at its most, then stands
+        x = ego.position[0]
+    assert ego.speed == 0.0
 
 
 def test_thresholds_sharing_a_run_give_what_each_gives_alone():
@@ -94,9 +129,9 @@ def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian,
     acting = [f for f in out.frames if f["decision"].plans is not None]
     assert acting
     for d in (f["decision"] for f in acting):
-        assert d.value >= 0.05 and d.risks[d.chosen] <= d.risks.min() + systems.TIE
-    calm = [f["decision"] for f in out.frames if f["decision"].plans is None]
-    assert all(d.value < 0.05 for d in calm)
+        assert d.drivable[d.chosen] and d.risks[d.chosen] <= d.risks[d.drivable].min() + systems.TIE
+    assert [f["decision"].plans is not None for f in out.frames] == held([f["decision"].value >= 0.05
+                                                                          for f in out.frames])
     write_episode(str(tmp_path / "g.rrd"), CRASHING_CUTIN, "predicted", 0.05, out.frames)
     rows, root = read_rows(str(tmp_path / "g.rrd")), f"/{CRASHING_CUTIN.key}"
     assert f"{root}/world/ego" in rows and f"{root}/p_col/nominal" in rows
@@ -164,12 +199,14 @@ def test_the_command_writes_a_row_per_system_and_threshold(tmp_path, capsys):
     assert "--rerun" in capsys.readouterr().err
 
 
-def test_choose_takes_the_gentlest_of_the_lowest_risks():
+def test_choose_takes_the_lowest_risk_then_the_widest_margin_then_the_gentlest():
     maneuvers = [plans.Maneuver(-9.0, 1, 2.0), plans.Maneuver(-2.0, 1, 2.0), plans.Maneuver(0.0, 0, 2.0),
                  plans.Maneuver(0.0, 1, 2.0)]
-    risks = np.array([0.0, 0.0005, 0.0, 0.3])
-    assert systems.choose(risks, maneuvers, 1) == 1          # within TIE of the lowest, the least braking
-    assert systems.choose(np.array([0.2, 0.1, 0.05, 0.3]), maneuvers, 1) == 2
+    risks, every = np.array([0.0, 0.0005, 0.0, 0.3]), np.ones(4, bool)
+    assert systems.choose(risks, np.zeros(4), maneuvers, 1, every) == 1    # within TIE of the lowest, the least braking
+    assert systems.choose(np.array([0.2, 0.1, 0.05, 0.3]), np.zeros(4), maneuvers, 1, every) == 2
+    assert systems.choose(risks, np.array([0.05, 0.1, 0.3, 0.0]), maneuvers, 1, every) == 0   # the widest margin
+    assert systems.choose(risks, np.zeros(4), maneuvers, 1, np.array([0, 0, 0, 1], bool)) == 3   # the drivable one
 
 
 def test_the_recorded_episode_is_the_first_hazard_one_the_system_intervenes_in():
@@ -191,12 +228,14 @@ BRAKING_GRID = Grid(Axis(-22.0, 10.0, 2.0, "grid.x"), Axis(-4.0, 4.0, 1.0, "grid
 BRAKING_LEADER = Episode("braking", 1, 1)   # 3.6 m behind a leader braking at 8.5 m/s^2 from t = 0.03 s
 
 
-def test_the_persistent_hypothesis_keeps_each_car_s_measured_braking():
+def test_the_persistent_hypothesis_keeps_each_car_s_measured_braking_until_it_stands():
     first = RecordingPredictor(left_ay=0.8).predict({"hist": np.zeros((2, 1))})
-    both = persistence.with_persistent(first, [[-7.5, 0.4], [1.0, -0.2]])
+    both = persistence.with_persistent(first, [[-7.5, 0.4], [1.0, -0.2]], [5.0, 20.0], 0.4)
     for name in ("weights", "mean", "std", "rho"):
         np.testing.assert_array_equal(getattr(both, name)[:2], getattr(first, name))
-    assert both.mean[2:, ..., 0] == pytest.approx(np.array([-7.5, 1.0])[:, None, None] * np.ones((2, STEPS, 3)))
+    # 5 m/s braking at 7.5: 2 m/s after a move, then the mean input that stops it in 0.4 s, then rest
+    expected = np.array([[-7.5, -5.0, 0.0, 0.0, 0.0], [1.0] * 5])
+    assert both.mean[2:, ..., 0] == pytest.approx(expected[:, :, None] * np.ones((2, STEPS, 3)))
     assert np.all(both.mean[2:, ..., 1] == 0.0) and np.all(both.std[2:] == persistence.STD)   # lateral speed kept
     assert np.all(both.weights[2:] == pytest.approx(1 / 3)) and np.all(both.rho[2:] == 0.0)
     np.testing.assert_allclose(persistence.mix(np.array([[0.1, 0.2, 0.5, 0.0]]), 0.25), [[0.2, 0.15]])
@@ -217,7 +256,7 @@ def braking_history(seconds: float):
 
 
 def test_the_hedged_guardian_mixes_p_col_per_trajectory_and_sees_the_braking_leader():
-    engine = make_engine("cpu", BRAKING_GRID, Inputs.braking())
+    engine = make_engine("cpu", BRAKING_GRID, Inputs.braking(), persistence.CONSTRAINTS)
     approaches = Approaches(engine, ("predicted",), "product", batch=8, steps=STEPS, ego=Vehicle(LENGTH, WIDTH))
     predictor = RecordingPredictor(left_ay=0.0)
     hedged, predicted = (systems.RiskGuardian(n, approaches, predictor) for n in ("hedged", "predicted"))
@@ -232,7 +271,7 @@ def test_the_hedged_guardian_mixes_p_col_per_trajectory_and_sees_the_braking_lea
     p_col = {}
     for name, prediction in (("predicted", predictor.predict(history.features(index))),
                              ("persistent", persistence.with_persistent(predictor.predict(history.features(index)),
-                                                                        accels))):
+                                                                        accels, velocities[:, 0], engine.dt))):
         rows = slice(None) if name == "predicted" else slice(len(index), None)
         cut = type(prediction)(*(getattr(prediction, f)[rows] for f in ("probs", "weights", "mean", "std", "rho")))
         p_col[name] = combine(systems.score(approaches, "predicted", cut, states, accels, boxes, origins, nominal))[0]
@@ -247,7 +286,31 @@ def test_the_guardian_s_grid_and_inputs_hold_a_car_braking_hard_for_the_whole_ho
     from scenarios.grids import select_grid
 
     grid, inputs = select_grid("braking"), Inputs.braking()
-    assert grid == Grid.braking() and grid.shape == (33, 17, 101, 26) and grid.frame == "moving"
+    assert grid == Grid.braking() and grid.shape == (33, 17, 101, 25) and grid.frame == "moving"
+    assert np.isclose(grid.vy.centres, 0.0).any() and grid.vx.lo == 0.0
     assert grid.x.lo <= -0.5 * plans.HARDEST_BRAKE * (STEPS * 0.4) ** 2 - LENGTH / 2     # 18 m behind, plus a half box
     assert inputs.shape == (13, 7) and inputs.ax.lo == -plans.HARDEST_BRAKE
     assert Inputs.parse(inputs.as_dict()) == inputs
+
+
+@pytest.mark.parametrize("vy, forward, stands", [((-0.4, 0.4), False, True),    # the guardian's: it stops
+                                                ((-0.4, 0.4), True, False),     # forward motion: vx' <= 0 barred
+                                                ((-0.3, 0.3), False, False)])   # no vy = 0 cell: heading bars vx < 1
+def test_a_car_braking_to_a_standstill_stands_only_with_the_guardian_s_grid_and_constraints(vy, forward, stands):
+    from warpfrs import Initial, PredictedModel, propagate
+    from warpfrs.constraints import Constraints
+
+    grid = Grid(Axis(-6.0, 4.0, 1.0, "grid.x"), Axis(-2.0, 2.0, 0.5, "grid.y"), Axis(0.0, 8.0, 0.4, "grid.vx"),
+                Axis(*vy, 0.2, "grid.vy"), "moving")
+    constraints = persistence.CONSTRAINTS if not forward else Constraints()
+    engine = make_engine("cpu", grid, Inputs.braking(), constraints)
+    a = persistence.persistent_accel([[-8.0, 0.0]], [2.0], STEPS, 0.4)[0]         # -5 stops it in one move
+    model = PredictedModel(np.ones((STEPS, 1)), np.stack([a, np.zeros(STEPS)], -1)[:, None],
+                           np.full((STEPS, 1, 2), persistence.STD), np.zeros((STEPS, 1)))
+    result = propagate(model, Initial(state=[0.0, 0.0, 2.0, 0.0]), np.full((STEPS, 2), 50.0), engine=engine)
+    at_rest = result.p[1:, :, :, 0].sum(axis=(1, 2, 3))                              # vx cell 0, per step
+    slow = result.p[1:, :, :, grid.vx.centres < 1.0].sum(axis=(1, 2, 3, 4))
+    if stands:
+        assert at_rest[0] > 0.75 and at_rest.min() > 0.4   # (from rest, ax < 0 is barred: its share creeps on)
+    else:
+        assert at_rest.max() == 0.0 and (forward or slow.max() == 0.0)

@@ -133,10 +133,14 @@ class Grid:
 
     @classmethod
     def braking(cls) -> "Grid":
-        """`moving_wide` with x from -22 m: a vehicle braking at 9 m/s^2 (`Inputs.braking`) falls 18 m
-        behind its frame in 2 s. 33 x 17 x 101 x 26 states; the guardian's grid (`warpfrs guard`)."""
+        """The guardian's grid (`warpfrs guard`), on which a car can brake to a standstill:
+        `moving_wide` with x from -22 m (a vehicle braking at 9 m/s^2, `Inputs.braking`, falls 18 m
+        behind its frame in 2 s) and vy centred on 0 m/s (-2.4..2.4, the same admissible range
+        within 0.1 m/s). The paper's vy cells (+-0.1, +-0.3, ...) hold no zero, so that the heading
+        constraint, |vy'| <= vx' tan(heading_max), bars every vx below 1 m/s. 33 x 17 x 101 x 25 =
+        1,416,525 states."""
         g = cls.moving_wide()
-        return cls(Axis(-22.0, 10.0, 1.0, "grid.x"), g.y, g.vx, g.vy, "moving")
+        return cls(Axis(-22.0, 10.0, 1.0, "grid.x"), g.y, g.vx, Axis(-2.4, 2.4, 0.2, "grid.vy"), "moving")
 
     @classmethod
     def parse(cls, value, key: str = "grid") -> "Grid":

@@ -68,8 +68,8 @@ def check_outputs(args) -> None:
             check_output(getattr(args, flag), f"--{flag}", suffix)
 
 
-def models(args, grid, options: execution.Options, inputs=None) -> Models:
-    """The recipes of the engine on ``grid`` and ``inputs`` (None: the paper's) and the predictor
+def models(args, grid, options: execution.Options, inputs=None, constraints=None) -> Models:
+    """The recipes of the engine on ``grid``, ``inputs`` and ``constraints`` (None: the paper's) and the predictor
     (``scenarios.risk_loop.Models``) of a command run in units. The device is checked, and auto
     announced, here; on a cluster each worker resolves it (``execution.process_device``), and the
     parallel workers get it as asked."""
@@ -83,7 +83,7 @@ def models(args, grid, options: execution.Options, inputs=None) -> Models:
     device = args.device if options.cluster is not None else resolve_device(args.device)
     recipes = Models(args.device if options.parallel else device,
                      execution.Recipe("predictor.api:Predictor.load", tuple(checkpoints), tuple(checkpoints)),
-                     grid, inputs)
+                     grid, inputs, constraints)
     recipes.load_predictor()  # checked once, here: a unit would fail on it, and be retried on every worker
     return recipes
 

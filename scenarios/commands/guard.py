@@ -5,9 +5,8 @@ from scenarios import execution
 from scenarios.commands.common import OUTPUTS, check_outputs, finish, models, run_inputs
 from scenarios.execution import add_arguments as add_execution_args
 from scenarios.grids import CHOICES, select_grid
-from scenarios.guardian import metrics
+from scenarios.guardian import metrics, persistence
 from scenarios.guardian.episodes import draw
-from scenarios.guardian.persistence import STD, WEIGHT
 from scenarios.guardian.run import parse_plan, summarize, units
 from scenarios.guardian.systems import DEFAULT_THRESHOLDS, RISK_SYSTEMS, SYSTEMS
 from scenarios.sweep import write_json
@@ -61,9 +60,9 @@ def run(args) -> int:
     if args.grid == "auto":
         raise InputError("--grid: auto picks by recorded speeds; name a grid (braking, the default)")
     recorded = _recorded(args, episodes, plan)
-    recipes = models(args, select_grid(args.grid), options, Inputs.braking())
+    recipes = models(args, select_grid(args.grid), options, Inputs.braking(), persistence.CONSTRAINTS)
     config = {"command": "guard", "seed": args.seed, "plan": plan, "grid": recipes.grid.as_dict(),
-              "inputs": recipes.inputs.as_dict(), "persistence": {"weight": WEIGHT, "std": STD},
+              "inputs": recipes.inputs.as_dict(), "persistence": persistence.settings(),
               "predictor": recipes.predictor}
     start = time.perf_counter()
     report = execution.run(units(recipes, plan, episodes), config, options, "episodes", inputs=run_inputs((), recipes))

@@ -15,7 +15,14 @@ in: during a lane change, aborting it or completing it, whichever lane that is) 
 an adjacent lane, each over every ``LATERAL_TIMES`` (peak lateral accelerations 5.8, 2.6 and
 1.4 m/s^2 for a 4-m lane change): 9 x 9 = 81 maneuvers in the middle lane, 54 in an outer one.
 The nominal plan (``nominal``) is the driver's current IDM acceleration and its MOBIL target
-lane over ``NOMINAL_LATERAL_TIME``.
+lane (the lane it is in while a system holds it) over ``NOMINAL_LATERAL_TIME``.
+
+Not every candidate can be driven from every state (``drivable``): a lane change's peak lateral
+acceleration, 10 / sqrt(3) D / T^2 for a lateral distance D, with its acceleration along the
+road must stay within the tyres' grip (a circle of radius ``HARDEST_BRAKE``), and its heading
+within ``MAX_HEADING`` all along the move (checked at ``HEADING_CHECKS`` times: a car at walking
+pace cannot move sideways by a lane). Keeping the lane is always drivable: a guardian can always
+brake.
 """
 import math
 from dataclasses import dataclass
@@ -28,6 +35,8 @@ HARDEST_BRAKE = 9.0  # m/s^2, full braking on a dry road (about 0.9 g)
 ACCELERATIONS = (-HARDEST_BRAKE, -7.0, -5.0, -3.5, -2.0, -1.0, 0.0, 1.0, 2.0)  # m/s^2
 LATERAL_TIMES = (2.0, 3.0, 4.0)  # s, durations of a lateral move
 NOMINAL_LATERAL_TIME = 2.0       # s, the nominal driver's lateral moves (the library's snappy controller)
+MAX_HEADING = 0.2                # rad, the largest heading of a lane change the ego drives (a 2-s change at 19 m/s)
+HEADING_CHECKS = 16              # times along a lateral move at which its heading is checked
 MAX_SPEED = 40.0                 # m/s, highway-env's Vehicle.MAX_SPEED
 TIMES = DT * np.arange(1, STEPS + 1)  # s, the FRS steps a plan is scored at
 
@@ -87,6 +96,10 @@ class Plan:
         self.start, self.maneuver, self.lane_width, self.tau = np.asarray(start, dtype=np.float64), maneuver, \
             lane_width, 0.0
 
+    def ahead(self, times=TIMES) -> np.ndarray:
+        """The planned centres (K, 2) m at ``times`` (K,) s from now: the plan's continuation."""
+        return positions(self.start, [self.maneuver], self.lane_width, self.tau + np.asarray(times))[0]
+
     def advance(self, dt: float) -> tuple:
         self.tau += dt
         m = self.maneuver
@@ -107,9 +120,23 @@ def candidate_set(lane: int, lanes: int) -> list:
     return out
 
 
+def drivable(start, maneuvers: list, lane: int, lane_width: float) -> np.ndarray:
+    """(G,) bool: which ``maneuvers`` the ego can drive from ``start`` (4,) in ``lane`` (module docstring)."""
+    accel, target, T = (np.array([getattr(m, f) for m in maneuvers], dtype=np.float64)
+                        for f in ("accel", "lane", "lateral_time"))
+    y_target = target * lane_width
+    grip = np.hypot(accel, 10 / math.sqrt(3) * np.abs(y_target - start[1]) / T ** 2) <= HARDEST_BRAKE
+    tau = T[:, None] * np.arange(1, HEADING_CHECKS + 1) / HEADING_CHECKS          # (G, checks)
+    _, _, vx, vy = motion(start, accel, y_target, T, tau)
+    heading = np.all(np.abs(vy) <= math.tan(MAX_HEADING) * vx + 1e-9, axis=-1)
+    return (target == lane) | (grip & heading)
+
+
 def nominal(ego) -> Maneuver:
-    """The nominal driver's plan: its IDM acceleration and MOBIL target lane."""
-    return Maneuver(float(ego.action["acceleration"]), int(ego.target_lane_index[2]), NOMINAL_LATERAL_TIME)
+    """The nominal driver's plan: its IDM acceleration and MOBIL target lane; while a system holds
+    the ego (``ego.plan``), the lane it is in, where the driver takes over on the hand-back."""
+    lane = current_lane(ego) if ego.plan is not None else int(ego.target_lane_index[2])
+    return Maneuver(float(ego.action["acceleration"]), lane, NOMINAL_LATERAL_TIME)
 
 
 def braking(ego, decel: float) -> Maneuver:

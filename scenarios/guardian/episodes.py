@@ -139,7 +139,9 @@ def _locate(vehicle) -> None:
 class NominalDriver(IDMVehicle):
     """The ego: highway-env's IDM + MOBIL with the library's defaults. While a safety system holds
     ``plan`` (a ``candidates.Plan``), it moves along that plan instead (the driver keeps deciding,
-    so that its nominal plan can be assessed for the hand-back)."""
+    so that its nominal plan can be assessed for the hand-back). It never reverses: the library's
+    vehicles may (down to -40 m/s), and IDM behind a car stopped closer than its wanted gap
+    would back into the traffic behind."""
 
     plan = None
 
@@ -149,6 +151,7 @@ class NominalDriver(IDMVehicle):
     def step(self, dt: float) -> None:
         if self.plan is None:
             super().step(dt)
+            self.speed = max(self.speed, 0.0)   # IDM would reverse behind a car stopped too close
             return
         self.timer += dt
         x, y, vx, vy = self.plan.advance(dt)

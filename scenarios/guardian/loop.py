@@ -2,9 +2,13 @@
 
 highway-env steps at ``SIM_DT`` (road.act / road.step directly, not through an environment).
 Every ``EVERY`` = 0.2 s from t = 0 the system decides on what it sees (``observe.History``); a
-maneuver it returns is executed from the ego's state for the next 0.2 s (``candidates.Plan``);
-when it returns none, the nominal driver drives again in the lane it is in. The episode ends at
-its duration or when the ego crashes (highway-env's collision check).
+maneuver it returns is executed from the ego's state for the next 0.2 s (``candidates.Plan``),
+or the plan under way goes on when the decision ``continues`` it. A system takes the ego at a
+decision at or above its threshold (``system.triggered``) and hands it back at the ``HOLD`` + 1-th
+decision in a row below it: a single calm decision halfway through a maneuver is not a safe
+hand-back (the nominal plan is a model of the driver, not the driver). Then the nominal driver
+drives again in the lane it is in (the plan the system assessed, ``candidates.nominal``). The
+episode ends at its duration or when the ego crashes (highway-env's collision check).
 
 Per episode (``Outcome``): whether and when the ego crashed; the distance it drove and its mean
 speed; the minimum bumper gap to a vehicle ahead whose box overlaps the ego's laterally (0 after a
@@ -24,6 +28,7 @@ from scenarios.guardian.systems import Decision
 from scenarios.risk_loop import EVERY
 
 SIM_DT = 0.1      # s, highway-env's step
+HOLD = 2          # decisions below its threshold a system still holds the ego for before it hands back
 HARD_BRAKE = 4.0  # m/s^2
 
 
@@ -70,6 +75,7 @@ class Branch:
     x0: float = None
     braking: bool = False
     guarded: bool = False
+    calm: dict = field(default_factory=dict)   # member -> decisions in a row below its threshold
 
 
 def run_episode(episode, system, thresholds=(None,), keep_frames: bool = False) -> list:
@@ -87,13 +93,16 @@ def run_episode(episode, system, thresholds=(None,), keep_frames: bool = False) 
         while round((branch.world.time + WARM_UP) / EVERY) < ticks and not branch.world.ego.crashed:
             if branch.world.time > -1e-9:
                 value = system.measure(branch.world, branch.history)
-                acting = [m for m in branch.members if system.triggered(value, thresholds[m])]
+                calm = {m: 0 if system.triggered(value, thresholds[m]) else branch.calm.get(m, 0) + 1
+                        for m in branch.members}
+                acting = [m for m in branch.members if calm[m] == 0 or (branch.guarded and calm[m] <= HOLD)]
                 if acting and len(acting) < len(branch.members):
-                    fork = copy.deepcopy(branch)
+                    fork = copy.deepcopy(branch)   # decides this tick again, from the same state
                     fork.members = acting
                     branch.members = [m for m in branch.members if m not in acting]
                     pending.append(fork)
                     acting = []
+                branch.calm.update(calm)
                 decision = system.act(branch.world, branch.history, value) if acting else Decision(None, value)
                 _apply(branch, decision, keep_frames)
             _advance(branch)
@@ -110,7 +119,8 @@ def _apply(branch: Branch, decision: Decision, keep_frames: bool) -> None:
         if ego.plan is not None:
             ego.plan, ego.target_lane_index = None, ego.lane_index
     else:
-        ego.plan = Plan(start_state(ego), decision.maneuver, LANE_WIDTH)
+        if not decision.continues:
+            ego.plan = Plan(start_state(ego), decision.maneuver, LANE_WIDTH)
         out.interventions += not branch.guarded
         out.intervened_s += EVERY
     branch.guarded = decision.maneuver is not None

@@ -25,11 +25,12 @@ from scenarios.guardian import candidates as plans
 from scenarios.guardian import persistence
 from scenarios.guardian.episodes import LANE_WIDTH, LANES
 from scenarios.guardian.observe import to_road
-from warpfrs.collision import combine, half_extents
+from warpfrs.collision import Vehicle, combine, half_extents
 
 AEB_DECEL = plans.HARDEST_BRAKE  # m/s^2, the TTC rule's braking
 MERGING_SPEED = 0.3              # m/s toward the ego's lane, what makes a car in the next lane a merging one
 TIE = 1e-3                       # risks this close to the lowest count as equal
+MARGIN = (2.0, 0.5)              # m added to the ego's box ahead and behind, and on each side: the choice's margin
 SYSTEMS = ("none", "ttc", "markov", "predicted", "hedged")
 APPROACH = {"markov": "markov", "predicted": "predicted", "hedged": "predicted"}   # P_col system -> its approach
 RISK_SYSTEMS = tuple(APPROACH)
@@ -41,14 +42,17 @@ DEFAULT_THRESHOLDS = {"none": (None,), "ttc": (1.0, 2.0, 3.0), "markov": (0.1, 0
 class Decision:
     """A system's decision at one time: ``maneuver`` to execute (None: the nominal driver drives),
     ``value`` what it was decided on (TTC in s, or the nominal plan's risk), and for a risk-based
-    intervention the candidates' ``plans`` (G, K, 2) m in highway-env's frame, ``risks`` (G,) and
-    the ``chosen`` index."""
+    intervention the candidates' ``plans`` (G, K, 2) m in highway-env's frame, ``risks`` (G,),
+    which are ``drivable`` (G,), the ``chosen`` index and whether it ``continues`` the plan under
+    way (the last candidate, then) rather than starting its maneuver afresh."""
 
     maneuver: plans.Maneuver = None
     value: float = None
     plans: np.ndarray = None
     risks: np.ndarray = None
     chosen: int = None
+    drivable: np.ndarray = None
+    continues: bool = False
 
 
 class Unguarded:
@@ -100,9 +104,18 @@ def combined_risk(p_col: np.ndarray) -> np.ndarray:
     return 1.0 - np.prod(1.0 - p_col, axis=-1)
 
 
-def choose(risks: np.ndarray, maneuvers: list, lane: int) -> int:
-    """The index of the gentlest plan among those within ``TIE`` of the lowest risk."""
-    near = np.flatnonzero(risks <= risks.min() + TIE)
+def choose(risks: np.ndarray, margins: np.ndarray, maneuvers: list, lane: int, drivable: np.ndarray,
+           keep: int = None) -> int:
+    """The index of the chosen plan: of the ``drivable`` ones, those within ``TIE`` of their lowest
+    risk, of these those within ``TIE`` of their lowest risk with the ego's box grown by
+    ``MARGIN`` (``margins``), and of these ``keep`` (the plan under way) if it is one, else the
+    gentlest. Keeping the plan under way is what lets a lateral move finish: started afresh at
+    every decision, a 4-s lane change would move the ego a few centimetres per decision."""
+    near = np.flatnonzero(drivable)
+    near = near[risks[near] <= risks[near].min() + TIE]
+    near = near[margins[near] <= margins[near].min() + TIE]
+    if keep is not None and keep in near:
+        return int(keep)
     return int(near[np.argmin([maneuvers[i].cost(lane) for i in near])])
 
 
@@ -117,12 +130,13 @@ class RiskGuardian:
         self.approach = APPROACH[name]
         self.persistence = persistence.WEIGHT if name == "hedged" else 0.0
 
-    def reachable(self, history, index, road_plans: np.ndarray) -> list:
+    def reachable(self, history, index, road_plans: np.ndarray, ego: Vehicle = None) -> list:
         """The vehicles of ``index`` whose FRS can overlap a plan of ``road_plans`` (G, K, 2) (road
-        frame): the ego at some step within the grid's cells plus the boxes' half extents, as seen
+        frame) with the ego box ``ego`` (default the approaches' ego): the ego at some step within
+        the grid's cells plus the boxes' half extents, as seen
         from the vehicle's grid frame. The others' P_k are exactly 0. A vehicle whose velocity is
         off the grid's axes is left out (none is on the grids the command offers)."""
-        grid, ego = self.engine.grid, self.approaches.ego
+        grid, ego = self.engine.grid, ego or self.approaches.ego
         origins, velocities = history.now(index)
         out = []
         for i, origin, velocity in zip(index, origins, velocities):
@@ -136,20 +150,23 @@ class RiskGuardian:
                 out.append(i)
         return out
 
-    def risks(self, history, road_plans: np.ndarray) -> np.ndarray:
-        """Combined risk (G,) of ``road_plans`` (G, K, 2) against the vehicles that can reach them."""
-        index = self.reachable(history, history.others, road_plans)
+    def risks(self, history, road_plans: np.ndarray, egos: list = None) -> np.ndarray:
+        """Combined risk (G,) of ``road_plans`` (G, K, 2), with the ego boxes ``egos`` (G ``Vehicle``;
+        default the approaches' ego), against the vehicles that can reach them."""
+        largest = None if egos is None else Vehicle(max(e.length for e in egos), max(e.width for e in egos))
+        index = self.reachable(history, history.others, road_plans, largest)
         if not index:
             return np.zeros(len(road_plans))
         accels = history.accelerations(index)
         prediction = self.predictor.predict(history.features(index)) if self.approach == "predicted" else None
         if self.persistence:   # the same vehicles again, under the persistent hypothesis
-            prediction = persistence.with_persistent(prediction, accels)
+            speeds = history.now(index)[1][:, 0]
+            prediction = persistence.with_persistent(prediction, accels, speeds, self.engine.dt)
             index, accels = index * 2, np.concatenate([accels, accels])
         origins, velocities = history.now(index)
         states = np.concatenate([np.zeros((len(index), 2)), velocities], axis=1)
         p_col = combine(score(self.approaches, self.approach, prediction, states, accels,
-                              [history.boxes[i] for i in index], origins, road_plans), "product")   # (G, V)
+                              [history.boxes[i] for i in index], origins, road_plans, egos), "product")   # (G, V)
         return combined_risk(persistence.mix(p_col, self.persistence) if self.persistence else p_col)
 
     def measure(self, world, history) -> float:
@@ -163,23 +180,36 @@ class RiskGuardian:
         return bool(alarms(value, threshold))
 
     def act(self, world, history, value) -> Decision:
-        """The lowest-risk candidate."""
-        lane = plans.current_lane(world.ego)
+        """The chosen candidate (``choose``); while the system holds the ego, the plan under way is
+        the last candidate."""
+        lane, under_way = plans.current_lane(world.ego), world.ego.plan
         maneuvers = plans.candidate_set(lane, LANES)
-        candidates = plans.positions(plans.start_state(world.ego), maneuvers, LANE_WIDTH)
-        risks = self.risks(history, to_road(candidates))
-        chosen = choose(risks, maneuvers, lane)
-        return Decision(maneuvers[chosen], value, candidates, risks, chosen)
+        start = plans.start_state(world.ego)
+        candidates = plans.positions(start, maneuvers, LANE_WIDTH)
+        drivable = plans.drivable(start, maneuvers, lane, LANE_WIDTH)
+        keep = None
+        if under_way is not None:
+            keep, maneuvers = len(maneuvers), maneuvers + [under_way.maneuver]
+            candidates, drivable = np.concatenate([candidates, under_way.ahead()[None]]), np.append(drivable, True)
+        ego, G = self.approaches.ego, len(maneuvers)
+        wide = Vehicle(ego.length + 2 * MARGIN[0], ego.width + 2 * MARGIN[1])
+        both = self.risks(history, to_road(np.concatenate([candidates, candidates])), [ego] * G + [wide] * G)
+        chosen = choose(both[:G], both[G:], maneuvers, lane, drivable, keep)
+        return Decision(maneuvers[chosen], value, candidates, both[:G], chosen, drivable, chosen == keep)
 
 
-def score(approaches, name: str, prediction, states, accels, boxes: list, origins, road_plans) -> np.ndarray:
-    """P_k (G, V, K) of the plans ``road_plans`` (G, K, 2) against V vehicles at ``origins`` (V, 2)
-    (road frame), each with its grid-frame state (V, 4), measured acceleration (V, 2) and box, by
-    the approach ``name`` of ``approaches``: one FRS per vehicle scored against every plan."""
+def score(approaches, name: str, prediction, states, accels, boxes: list, origins, road_plans,
+          egos: list = None) -> np.ndarray:
+    """P_k (G, V, K) of the plans ``road_plans`` (G, K, 2), with the ego boxes ``egos`` (G; default
+    the approaches' ego), against V vehicles at ``origins`` (V, 2) (road frame), each with its
+    grid-frame state (V, 4), measured acceleration (V, 2) and box, by the approach ``name`` of
+    ``approaches``: one FRS per vehicle scored against every plan."""
+    V, (G, K, _) = len(states), road_plans.shape
     relative = road_plans[None] - np.asarray(origins)[:, None, None]        # (V, G, K, 2), each vehicle's frame
-    p_step, _ = approaches.assess(prediction, list(range(len(states))), states, accels, relative, boxes,
-                                  names=[name])[name]
-    return p_step.transpose(1, 0, 2)
+    egos = [approaches.ego] * G if egos is None else list(egos)
+    p_step, _ = approaches.assess_pairs(prediction, list(range(V)), states, accels, boxes, np.repeat(np.arange(V), G),
+                                        relative.reshape(V * G, K, 2), egos * V, names=[name])[name]
+    return p_step.reshape(V, G, K).transpose(1, 0, 2)
 
 
 def make(name: str, approaches=None, predictor=None):
