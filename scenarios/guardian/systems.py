@@ -9,9 +9,9 @@
   vehicle whose FRS can reach a plan (``RiskGuardian.reachable``), per vehicle by the product rule
   over the K steps and combined over the vehicles as 1 - prod_v (1 - P_col,v), on the zero-start
   Markov baseline or the predictor's mixture (``scenarios.approaches``). At or above the
-  threshold it takes the lowest-risk plan of ``candidates.candidate_set`` (the gentlest, by
-  ``Maneuver.cost``, of those within ``TIE`` of the lowest risk); below it hands back (the alarm
-  rule of ``scenarios.alarm`` at the threshold).
+  threshold (the alarm rule of ``scenarios.alarm``) it takes a plan of
+  ``candidates.candidate_set`` or the plan under way, by ``choose``; the loop hands back after
+  calm decisions (``loop.HOLD``).
 - ``hedged``: ``predicted`` with each vehicle's P_col mixed per trajectory with that of the
   persistent hypothesis (``persistence``: it keeps braking as measured), weight
   ``persistence.WEIGHT``.
@@ -133,9 +133,9 @@ class RiskGuardian:
     def reachable(self, history, index, road_plans: np.ndarray, ego: Vehicle = None) -> list:
         """The vehicles of ``index`` whose FRS can overlap a plan of ``road_plans`` (G, K, 2) (road
         frame) with the ego box ``ego`` (default the approaches' ego): the ego at some step within
-        the grid's cells plus the boxes' half extents, as seen
-        from the vehicle's grid frame. The others' P_k are exactly 0. A vehicle whose velocity is
-        off the grid's axes is left out (none is on the grids the command offers)."""
+        the grid's cells plus the boxes' half extents, as seen from the vehicle's grid frame. The
+        others' P_k are exactly 0. A vehicle whose velocity is off the grid's axes is left out
+        (none is on the grids the command offers)."""
         grid, ego = self.engine.grid, ego or self.approaches.ego
         origins, velocities = history.now(index)
         out = []
