@@ -37,6 +37,17 @@ def test_plans_move_as_their_maneuver_says():
     assert len(plans.candidate_set(0, 3)) >= 50 and len(plans.candidate_set(1, 3)) == 81
 
 
+def test_the_plan_under_way_moves_sideways_where_one_started_afresh_every_decision_barely_does():
+    start, change = np.array([0.0, 4.0, 25.0, 0.0]), plans.Maneuver(0.0, 0, 4.0)
+    under_way, state = plans.Plan(start, change, 4.0), start
+    for _ in range(5):                                            # 1 s of a 4-s lane change, both ways
+        under_way.advance(0.2)
+        state = np.array(plans.Plan(state, change, 4.0).advance(0.2))   # each start at zero lateral acceleration
+    assert under_way.ahead() == pytest.approx(plans.positions(start, [change], 4.0, 1.0 + plans.TIMES)[0])
+    moved, afresh = 4.0 - under_way.ahead([0.0])[0, 1], 4.0 - state[1]
+    assert moved == pytest.approx(0.414, abs=1e-3) and afresh < moved / 2
+
+
 def test_a_lane_change_is_drivable_only_within_grip_and_heading():
     maneuvers = [plans.Maneuver(-9.0, 0, 4.0), plans.Maneuver(-3.5, 0, 4.0), plans.Maneuver(-7.0, 0, 2.0),
                  plans.Maneuver(0.0, 0, 2.0), plans.Maneuver(-9.0, 1, 2.0)]
