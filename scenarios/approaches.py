@@ -136,7 +136,8 @@ class Approaches:
                 realtime.ego = ego
         return self
 
-    def assess(self, prediction, index, states, accels, plans, vehicles, names=None, keep_frs=False) -> dict:
+    def assess(self, prediction, index, states, accels, plans, vehicles, names=None, keep_frs=False,
+               egos=None) -> dict:
         """P_k of B vehicles against their plans, per approach.
 
         Args:
@@ -149,6 +150,7 @@ class Approaches:
             names: a subset of the approaches to run now (default all).
             keep_frs: also return the position marginals (B, K+1, nx, ny) of each vehicle's FRS
                 (one plan per vehicle only in the first-hit mode, whose FRS depends on it).
+            egos: G `Vehicle` ego boxes, plan g's for every vehicle (default the ego of all).
 
         Returns:
             name -> (P_k (B, G, K) float64, marginals or None).
@@ -159,8 +161,11 @@ class Approaches:
         if keep_frs and self.collision == "first_hit" and plans.shape[1] != 1:
             raise InputError("keep_frs: the first-hit FRS depends on the plan; give one plan per vehicle")
         B, G = plans.shape[:2]
+        egos = [self.ego] * G if egos is None else list(egos)
+        if len(egos) != G:
+            raise InputError(f"egos: expected one box per plan ({G}), got {len(egos)}")
         scored = self.assess_pairs(prediction, index, states, accels, vehicles, np.repeat(np.arange(B), G),
-                                   plans.reshape(B * G, self.steps, 2), [self.ego] * (B * G), names, keep_frs)
+                                   plans.reshape(B * G, self.steps, 2), egos * B, names, keep_frs)
         return {name: (p_step.reshape(B, G, self.steps), None if frs is None else frs[::G])
                 for name, (p_step, frs) in scored.items()}
 

@@ -153,7 +153,7 @@ def test_the_guardian_takes_the_lowest_risk_candidate_and_records_them(guardian,
     assert len(colours) == len(acting)
     for frame in acting:   # each candidate in its risk's colour; the chosen one thicker, plan-coloured, labelled
         d, t = frame["decision"], round(frame["t"], 6)
-        assert colours[t] == [packed(risk_colour(r)) for r in d.risks]
+        assert colours[t] == [packed(risk_colour(r)) for r in d.risks[d.drivable]]    # the drivable ones
         assert chosen["colors"][t] == [packed(rerun_log.COLOURS["ego_plan"])]
         assert chosen["radii"][t][0] > 2 * thin[t][0] and f"{d.risks[d.chosen]:.0%}" in chosen["labels"][t][0]
         np.testing.assert_allclose(chosen["strips"][t][0][1:], to_road(d.plans[d.chosen]), atol=1e-4)  # (from the ego)
@@ -172,22 +172,30 @@ def test_candidate_risks_are_the_risk_loop_s_own_per_plan(guardian):
         history.sample()
     maneuvers = plans.candidate_set(1, 3)[::20]
     road = to_road(plans.positions(plans.start_state(world.ego), maneuvers, 4.0))
-    index = guardian.reachable(history, history.others, road)
-    risks = guardian.risks(history, road)
-    origins, velocities = history.now(index)
-    prediction = guardian.predictor.predict(history.features(index))
-    one_by_one = []
-    for plan in road:   # one assess per candidate, vehicle by vehicle
-        p_col = []
-        for b, i in enumerate(index):
-            state = [[0.0, 0.0, *velocities[b]]]
-            relative = (plan - origins[b])[None, None]
-            p_step, _ = guardian.approaches.assess(prediction, [b], state, [[0.0, 0.0]], relative, [history.boxes[i]],
-                                                   names=["predicted"])["predicted"]
-            p_col.append(combine(p_step[0, 0]))
-        one_by_one.append(1 - np.prod(1 - np.array(p_col)))
-    assert index and np.max(one_by_one) > 0.01
-    np.testing.assert_allclose(risks, one_by_one, atol=1e-6)
+
+    def one_by_one(ego):   # one assess per candidate, vehicle by vehicle, with the ego box ego
+        index = guardian.reachable(history, history.others, road, ego)
+        origins, velocities = history.now(index)
+        prediction = guardian.predictor.predict(history.features(index))
+        out = []
+        for plan in road:
+            p_col = []
+            for b, i in enumerate(index):
+                state = [[0.0, 0.0, *velocities[b]]]
+                relative = (plan - origins[b])[None, None]
+                p_step, _ = guardian.approaches.assess(prediction, [b], state, [[0.0, 0.0]], relative,
+                                                       [history.boxes[i]], names=["predicted"], egos=[ego])["predicted"]
+                p_col.append(combine(p_step[0, 0]))
+            out.append(1 - np.prod(1 - np.array(p_col)))
+        return np.array(out)
+
+    ego, wide = guardian.approaches.ego, Vehicle(LENGTH + 4.0, WIDTH + 1.0)
+    alone = one_by_one(ego)
+    assert np.max(alone) > 0.01
+    np.testing.assert_allclose(guardian.risks(history, road), alone, atol=1e-6)
+    margins = guardian.risks(history, road, [wide] * len(road))          # the margin box, as a decision scores it
+    np.testing.assert_allclose(margins, one_by_one(wide), atol=1e-6)
+    assert np.all(margins >= alone - 1e-9) and np.any(margins > alone + 1e-3)
 
 
 def test_systems_and_thresholds_are_parsed_or_refused():

@@ -1,6 +1,7 @@
 """A Rerun recording of one guarded episode: the road, every box, the nominal plan's P_col, and at
-each intervention the candidates coloured by risk (``scenarios.rerun_log.log_candidates``) and
-the chosen plan. Road frame (x along the road, y to the left, m); timeline ``t`` (s).
+each intervention the drivable candidates (those the system chose among) coloured by risk
+(``scenarios.rerun_log.log_candidates``) and the chosen plan. Road frame (x along the road, y to
+the left, m); timeline ``t`` (s).
 
 Entities under ``/{episode key}``: ``view`` (the road view follows the ego, y up, as in
 ``rerun_log``), ``world/lanes`` (static); per decision time ``world/ego`` (blue, thick),
@@ -22,6 +23,11 @@ from scenarios.risk_loop import DT, EVERY, STEPS
 AHEAD = int(round(STEPS * DT / EVERY))   # decisions per plan horizon
 
 
+def drawn(decision) -> np.ndarray:
+    """The indices of the candidates a recording draws: the drivable ones."""
+    return np.flatnonzero(decision.drivable if decision.drivable is not None else np.ones(len(decision.plans), bool))
+
+
 def extents(frames: list) -> list:
     """What the road view must hold at every decision (``rerun_log.view_bounds``' extents): the
     ego's box now and one horizon later, the hazard's while it lies between them, the candidates."""
@@ -33,14 +39,15 @@ def extents(frames: list) -> list:
         if hazard is not None and x_ego - LENGTH <= hazard[0] <= later[0] + LENGTH:
             boxes.append(to_road(hazard))
         if frame["decision"].plans is not None:
-            boxes += list(to_road(frame["decision"].plans).reshape(-1, 2))
+            boxes += list(to_road(frame["decision"].plans[drawn(frame["decision"])]).reshape(-1, 2))
         out.append(rerun_log.box_extent(np.stack(boxes), (LENGTH, WIDTH), x_ego))
     return out
 
 
 def layout(root: str, name: str, frames: list) -> rrb.Blueprint:
     """The road view over the nominal plan's P_col."""
-    road = rerun_log.road_view(root, [f"{root}/world/**"], f"{name}: candidate plans ({rerun_log.RISK_SCALE})",
+    road = rerun_log.road_view(root, [f"{root}/world/**"],
+                               f"{name}: drivable candidate plans ({rerun_log.RISK_SCALE})",
                                rerun_log.view_bounds(extents(frames), (BOUNDS[0], BOUNDS[-1])))
     plot = rrb.TimeSeriesView(origin=f"{root}/p_col", name="P_col of the nominal plan",
                               axis_y=rrb.ScalarAxis(range=(0.0, 1.0)))
@@ -79,8 +86,9 @@ def log_frame(rec, root: str, frame: dict, kind: str) -> None:
     if decision.value is not None and np.isfinite(decision.value):
         rec.log(f"{root}/p_col/nominal", rr.Scalars(float(decision.value)))
     if decision.plans is not None:
-        rerun_log.log_candidates(rec, root, to_road(decision.plans), decision.risks, decision.chosen,
-                                 start=to_road(frame["ego"]))
+        shown = drawn(decision)
+        rerun_log.log_candidates(rec, root, to_road(decision.plans[shown]), decision.risks[shown],
+                                 int(np.flatnonzero(shown == decision.chosen)[0]), start=to_road(frame["ego"]))
     else:
         rec.log(f"{root}/world/candidates", rr.Clear(recursive=False))
         rec.log(f"{root}/world/chosen", rr.Clear(recursive=False))

@@ -204,12 +204,10 @@ def score(approaches, name: str, prediction, states, accels, boxes: list, origin
     the approaches' ego), against V vehicles at ``origins`` (V, 2) (road frame), each with its
     grid-frame state (V, 4), measured acceleration (V, 2) and box, by the approach ``name`` of
     ``approaches``: one FRS per vehicle scored against every plan."""
-    V, (G, K, _) = len(states), road_plans.shape
     relative = road_plans[None] - np.asarray(origins)[:, None, None]        # (V, G, K, 2), each vehicle's frame
-    egos = [approaches.ego] * G if egos is None else list(egos)
-    p_step, _ = approaches.assess_pairs(prediction, list(range(V)), states, accels, boxes, np.repeat(np.arange(V), G),
-                                        relative.reshape(V * G, K, 2), egos * V, names=[name])[name]
-    return p_step.reshape(V, G, K).transpose(1, 0, 2)
+    p_step, _ = approaches.assess(prediction, list(range(len(states))), states, accels, relative, boxes,
+                                  names=[name], egos=egos)[name]
+    return p_step.transpose(1, 0, 2)
 
 
 def make(name: str, approaches=None, predictor=None):
